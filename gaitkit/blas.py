@@ -1,0 +1,117 @@
+"""BLAS thread control: how many threads numpy's BLAS may start.
+
+Everything gaitkit computes per frame, per segment or per state is
+small-matrix work (a few hundred dimensions at most), where a
+multi-threaded BLAS cannot help: OpenBLAS's default of one thread per core
+makes such products slower, and on a busy machine (a performer's laptop
+running a 3D engine and an audio patch) its spinning threads compete with
+everything else.  It also makes results depend on the thread count, since
+a threaded product sums in another order.
+
+gaitkit therefore runs BLAS single-threaded unless told otherwise, through
+:mod:`threadpoolctl`, which changes the limit of the BLAS libraries already
+loaded (an environment variable such as ``OPENBLAS_NUM_THREADS`` only works
+when set before numpy is imported).
+
+The thread count comes, in this order, from an explicit argument (the
+``--threads`` option), the ``GAITKIT_THREADS`` environment variable, or
+:data:`DEFAULT_THREADS`.
+"""
+from __future__ import annotations
+
+import os
+
+from threadpoolctl import threadpool_limits
+
+from gaitkit.errors import UsageError
+
+__all__ = ["DEFAULT_THREADS", "ENV_VAR", "resolve_threads", "limit_threads",
+           "use_threads"]
+
+#: BLAS threads when nothing else is asked for.
+DEFAULT_THREADS = 1
+
+#: The environment variable that sets the thread count.
+ENV_VAR = "GAITKIT_THREADS"
+
+#: The largest thread count accepted (a guard against typing errors).
+MAX_THREADS = 1024
+
+
+def resolve_threads(threads=None, environ=None):
+    """The BLAS thread count to use.
+
+    Parameters
+    ----------
+    threads : int or str, optional
+        An explicit count (``--threads``); wins over the environment.
+    environ : mapping, optional
+        Where to look for ``GAITKIT_THREADS``; default ``os.environ``.
+
+    Returns
+    -------
+    int
+        A count in 1 .. :data:`MAX_THREADS`.
+
+    Raises
+    ------
+    UsageError
+        A count that is not an integer in range, naming where it came from.
+    """
+    source = "--threads"
+    if threads is None:
+        environ = os.environ if environ is None else environ
+        threads = environ.get(ENV_VAR)
+        source = ENV_VAR
+        if threads is None or str(threads).strip() == "":
+            return DEFAULT_THREADS
+    try:
+        count = int(str(threads).strip())
+    except ValueError:
+        raise UsageError(f"{source}: expected a whole number of threads, got {threads!r}") from None
+    if not 1 <= count <= MAX_THREADS:
+        raise UsageError(f"{source}: the thread count must be in 1..{MAX_THREADS}, got {count}")
+    return count
+
+
+def limit_threads(threads=None):
+    """Limit BLAS to `threads` threads inside a ``with`` block.
+
+    Parameters
+    ----------
+    threads : int, optional
+        As for :func:`resolve_threads`.
+
+    Returns
+    -------
+    threadpoolctl.threadpool_limits
+        A context manager; the previous limits come back on exit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> with limit_threads(1):
+    ...     _ = np.ones((3, 3)) @ np.ones((3, 3))
+    """
+    return threadpool_limits(limits=resolve_threads(threads), user_api="blas")
+
+
+def use_threads(threads=None):
+    """Set the BLAS thread limit for the rest of the process.
+
+    For a command-line run or a long-lived server, where entering a context
+    manager around every call would cost time on the per-frame path.
+
+    Parameters
+    ----------
+    threads : int, optional
+        As for :func:`resolve_threads`.
+
+    Returns
+    -------
+    int
+        The count now in force.
+    """
+    count = resolve_threads(threads)
+    threadpool_limits(limits=count, user_api="blas")
+    return count
