@@ -42,6 +42,7 @@ COMMANDS = {
     "demo": ("gaitkit.cli.recipe", "demo", "Synthetic corpus -> train -> reconstruct -> evaluate -> plots."),
     "serve": ("gaitkit.cli.serve", "serve", "Realtime reconstruction over OSC/UDP."),
     "replay": ("gaitkit.cli.serve", "replay", "Stream a take to a server and measure latency."),
+    "view": ("gaitkit.cli.view", "view", "Takes as animated stick figures (HTML, GIF, MP4)."),
 }
 
 

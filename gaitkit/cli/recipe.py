@@ -238,12 +238,19 @@ def _recipe_options(config):
               help="Write per-frame timing percentiles and options as JSON.")
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False),
               help="Write the decoded steps as an HTK label file.")
+@click.option("--view", "view_path", type=click.Path(dir_okay=False),
+              help="Also write the input beside the reconstruction as an animation "
+                   "(.html, .gif or .mp4; see gaitkit view), the decoded steps of --labels "
+                   "under it.")
 def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, future,
                 no_mapping, strategy, lag, engine, covariance, input_deltas, calibration,
-                shrinkage, assignment, stats_path, labels_path):
+                shrinkage, assignment, stats_path, labels_path, view_path):
     """Reconstruct a take's lower body from its upper body, streamed frame by frame."""
     from gaitkit.recipe.reconstruct import reconstruct_file
 
+    if view_path:
+        from gaitkit.recipe.view import output_format
+        output_format(view_path)            # a bad extension fails before any work
     _, options = _synthesis_options(config_path, past, current, future, no_mapping, strategy,
                                     lag, engine, covariance, input_deltas, calibration,
                                     assignment, shrinkage)
@@ -254,6 +261,10 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
           f"{t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; replay "
           f"{t['replay_fps']:.0f} frames/s ({t['realtime_factor']:.0f}x realtime); "
           f"delay {stats['delay_frames']} frame(s)")
+    if view_path:
+        from gaitkit.recipe.view import view_reconstruction
+        view_reconstruction(view_path, input_bvh, output_bvh, labels_path)
+        _echo(f"gaitkit reconstruct: view -> {view_path}")
 
 
 # -------------------------------------------------------------------- evaluate
@@ -267,7 +278,13 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
               help="Write the table as text.")
 @click.option("--quick", is_flag=True,
               help="Leave out the slow rows (full-covariance MLPG, P/F sweeps).")
-def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
+@click.option("--view", "n_views", type=click.IntRange(0, 1000), default=0, show_default=True,
+              help="Write animated views (true, reconstructed, no mapping) of the first N "
+                   "test takes.")
+@click.option("--view-dir", type=click.Path(file_okay=False), default="views",
+              show_default=True, help="Folder of the --view pages (view_<take>.html).")
+def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick, n_views,
+             view_dir):
     """The reconstruction metrics table over a corpus' test takes."""
     from gaitkit.recipe.evaluate import DEFAULT_CONDITIONS, QUICK_CONDITIONS, format_table, \
         write_results
@@ -286,6 +303,10 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
         bar.close()
     write_results(result, json_path, text_path)
     _echo(format_table(result).rstrip())
+    if n_views:
+        from gaitkit.recipe.view import write_test_views
+        views = write_test_views(view_dir, corpus_dir, model_dir, n_views, options=base)
+        _echo(f"views: {len(views)} page(s) in {view_dir}")
 
 
 # ------------------------------------------------------------------------ demo
@@ -299,7 +320,9 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
 @click.option("--seconds", type=click.FloatRange(2.0, 120.0), default=None,
               help="Length of each synthetic take (8).")
 @click.option("--no-plots", is_flag=True, help="Skip the plots (no matplotlib needed).")
-def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots):
+@click.option("--view", "n_views", type=click.IntRange(0, 100), default=1, show_default=True,
+              help="Animated views (HTML) of the first N test takes in OUT_DIR/views (0: none).")
+def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, n_views):
     """Synthetic corpus -> prepare -> train -> reconstruct -> evaluate -> plots."""
     from gaitkit.recipe.demo import run_demo
 
@@ -308,7 +331,7 @@ def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots):
         "takes": takes, "seed": seed, "seconds": seconds})
     bar = _Bar("demo", 6)
     try:
-        summary = run_demo(out_dir, config, plots=not no_plots,
+        summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
                            progress=lambda stage: bar.step())
     finally:
         bar.close()

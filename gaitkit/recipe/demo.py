@@ -8,6 +8,7 @@ full-body BVH) -> evaluate (the metrics table) -> plots, in one folder::
     reconstructed/   <take>.bvh (input upper body + synthesised legs), <take>.json
     results.json, results.txt
     plots/           trajectories, states, joint errors, stick figures (PNG)
+    views/           view_<take>.html: animated true, reconstructed and no-mapping legs
 
 Every step skips what is already done and unchanged, so a second run only
 redoes what its settings changed.
@@ -43,8 +44,11 @@ def prepare_config(config, **extra):
     return PrepareConfig(**kwargs)
 
 
-def run_demo(out_dir, config=None, *, plots=True, progress=None) -> dict:
-    """Run the demo (module doc); returns a summary with its ``text``."""
+def run_demo(out_dir, config=None, *, plots=True, views=1, progress=None) -> dict:
+    """Run the demo (module doc); returns a summary with its ``text``.
+
+    `views` test takes get an animated page (:mod:`gaitkit.recipe.view`,
+    no matplotlib needed) in ``views/``, beside ``plots/``."""
     from gaitkit.recipe.evaluate import QUICK_CONDITIONS, evaluate, format_table, write_results
     from gaitkit.recipe.prepare import prepare_synthetic
     from gaitkit.recipe.reconstruct import reconstruct_file
@@ -122,6 +126,11 @@ def run_demo(out_dir, config=None, *, plots=True, progress=None) -> dict:
                 if "matplotlib" not in str(exc):
                     raise
                 plot_note = f"plots skipped: {exc}"
+    view_paths = []
+    if views:
+        from gaitkit.recipe.view import write_test_views
+        view_paths = write_test_views(os.path.join(out_dir, "views"), corpus, models, views,
+                                      options=options)
     timings["plots"] = time.perf_counter() - t0
     step("plots")
     med = sorted(r["timing"]["median_us"] for r in rec_stats)[len(rec_stats) // 2]
@@ -137,9 +146,11 @@ def run_demo(out_dir, config=None, *, plots=True, progress=None) -> dict:
              f"  results  {out_dir}/results.txt",
              (f"  plots    {len(plot_paths)} PNG in {out_dir}/plots" if plot_paths
               else f"  {plot_note}" if plot_note else "  plots    not asked for"),
+             *([f"  views    {', '.join(os.path.basename(v) for v in view_paths)} in "
+                f"{out_dir}/views"] if view_paths else []),
              "", format_table(result)]
     summary = {"out_dir": out_dir, "timings": timings, "results": result,
-               "reconstructions": rec_stats, "plots": plot_paths}
+               "reconstructions": rec_stats, "plots": plot_paths, "views": view_paths}
     summary["text"] = "\n".join(lines)
     with atomic_write(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump({k: v for k, v in summary.items() if k != "text"}, f, indent=1, default=str)

@@ -315,6 +315,8 @@ gmr_components = 2
         assert "plots skipped" in res.stdout
     else:
         assert sorted(p.suffix for p in (out / "plots").iterdir()) == [".png"] * 4
+    # the animated view of the first test take (no matplotlib needed)
+    assert [p.name for p in (out / "views").iterdir()] == [f"view_walk_{STYLES[0]}_002.html"]
     # a second run redoes nothing it does not have to: same corpus, same models
     key = (out / "corpus" / ".recipe-key").stat().st_mtime_ns
     hmmdefs = (out / "models" / "hmm1" / "hmmdefs").stat().st_mtime_ns
