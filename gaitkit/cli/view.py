@@ -37,8 +37,10 @@ __all__ = ["view"]
                    "reconstruct --labels). Repeatable.")
 @click.option("--name", "names", multiple=True,
               help="Caption of each take, in order (default the file names). Repeatable.")
-@click.option("--max-frames", type=click.IntRange(1, 10_000_000), default=DEFAULT_MAX_FRAMES,
-              show_default=True, help="Refuse to show more frames than this (memory).")
+@click.option("--max-frames", type=click.IntRange(1, 10_000_000), default=None,
+              help=f"Refuse to show more frames than this (memory); default "
+                   f"{DEFAULT_MAX_FRAMES['html']} for HTML and MP4, {DEFAULT_MAX_FRAMES['gif']} "
+                   f"for GIF (the GIF writer holds every frame).")
 def view(bvh_files, out_path, overlay, azimuth, elevation, frame_range, fps, highlight,
          label_files, names, max_frames):
     """Draw BVH takes as moving stick figures, one camera for all.

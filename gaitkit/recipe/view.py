@@ -71,10 +71,12 @@ __all__ = [
 #: Output extensions and what writes them.
 FORMATS = {".html": "html", ".htm": "html", ".gif": "gif", ".mp4": "mp4"}
 
-#: Frames above which a view is refused (``--max-frames``): 100 s at 30 fps.
-#: The GIF writer holds every frame as an image (about 0.2 MB each at the
-#: default size), the HTML page about 0.4 kB per frame and take.
-DEFAULT_MAX_FRAMES = 3000
+#: Frames above which a view is refused (``--max-frames``), per format.
+#: The page grows by about 0.27 kB per frame and take (10 min at 30 fps of
+#: two takes: about 10 MB); MP4 frames stream to ffmpeg; the GIF writer
+#: holds every frame as an image (about 0.2 MB each at the default size),
+#: so a GIF stops at 60 s at 30 fps (about 0.4 GB).
+DEFAULT_MAX_FRAMES = {"html": 18000, "mp4": 18000, "gif": 1800}
 
 _UP = 1                                         # BVH: +Y is up
 _TAKE_COLOURS = ("#333333", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#17becf")
@@ -237,7 +239,7 @@ def parse_frame_range(text):
     return out[0], out[1]
 
 
-def select_frames(frame_range, n_frames: int, *, max_frames: int = DEFAULT_MAX_FRAMES,
+def select_frames(frame_range, n_frames: int, *, max_frames: int = DEFAULT_MAX_FRAMES["html"],
                   what: str = "the takes") -> tuple:
     """The frames to show: ``(start, end)``, end exclusive.
 
@@ -583,7 +585,7 @@ def _same_rate(takes):
 
 
 def build_scene(takes, *, frames=None, azimuth=0.0, elevation=10.0, fps=None,
-                highlight=20.0, overlay=False, max_frames=DEFAULT_MAX_FRAMES) -> Scene:
+                highlight=20.0, overlay=False, max_frames=DEFAULT_MAX_FRAMES["html"]) -> Scene:
     """The frames, kinematics, camera, highlights and labels of a view.
 
     Parameters
@@ -660,7 +662,7 @@ def build_scene(takes, *, frames=None, azimuth=0.0, elevation=10.0, fps=None,
     height = max(hi[1] - lo[1], 1e-9)
     width = max(hi[0] - lo[0], 0.55 * height)
     cx = 0.5 * (lo[0] + hi[0])
-    bounds = (cx - 0.56 * width, cx + 0.56 * width, lo[1] - 0.06 * height, hi[1] + 0.04 * height)
+    bounds = (cx - 0.62 * width, cx + 0.62 * width, lo[1] - 0.06 * height, hi[1] + 0.04 * height)
     ticks = _ground_ticks(kin[0][0], forward, basis, centres[0], height)
     return Scene(tuple(tracks), start, frame_time, float(fps), bool(overlay), ticks, bounds,
                  highlight or None)
@@ -714,7 +716,7 @@ _PLAYER_JS = r"""
   for (var i = 0; i < D.takes.length; i++) { D.takes[i].light = lighter(D.takes[i].colour); }
 
   function drawTake(T, k, ox, oy) {
-    var xy = T.xy[k], hl = {}, h = T.hl[k], s = D.scale;
+    var xy = T.xy[k], hl = {}, h = T.hl[k];
     for (var i = 0; i < h.length; i++) { hl[h[i]] = true; }
     var sx = T.shift[k][0] / 10, sy = T.shift[k][1] / 10;
     ctx.lineCap = "round";
@@ -810,7 +812,10 @@ _PLAYER_JS = r"""
     button.textContent = on ? "pause" : "play";
   }
   button.addEventListener("click", function () { setPlaying(!playing); });
-  slider.addEventListener("input", function () { setPlaying(false); show(parseInt(slider.value, 10)); });
+  slider.addEventListener("input", function () {
+    setPlaying(false);
+    show(parseInt(slider.value, 10));
+  });
   document.addEventListener("keydown", function (e) {
     if (e.key === " ") { setPlaying(!playing); e.preventDefault(); }
     else if (e.key === "ArrowRight") { setPlaying(false); show(current + 1); }
@@ -1095,6 +1100,15 @@ def _writer(fmt, fps):
             self._frames.append(Image.fromarray(np.ascontiguousarray(rgba[..., :3])).quantize(
                 256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE))
 
+        def finish(self):
+            # GIF times frames in hundredths of a second: frame k starts at
+            # k/fps rounded to that grid, so 30 fps plays as 30, 30, 40 ms...
+            # and keeps its clock, not as 30 ms each (33 fps)
+            start = np.round(np.arange(len(self._frames) + 1) * 100.0 / self.fps) * 10
+            self._frames[0].save(self.outfile, format="GIF", save_all=True,
+                                 append_images=self._frames[1:], loop=0,
+                                 duration=np.diff(start).astype(int).tolist())
+
     class FFMpeg(FFMpegWriter):
         def add_rgba(self, rgba):
             self._proc.stdin.write(np.ascontiguousarray(rgba).tobytes())
@@ -1114,13 +1128,16 @@ def write_view(takes, path, **options) -> Scene:
     path : str or os.PathLike
         ``.html``, ``.gif`` or ``.mp4``.
     **options
-        :func:`build_scene` options.
+        :func:`build_scene` options; ``max_frames`` None or left out: the
+        format's :data:`DEFAULT_MAX_FRAMES`.
 
     Returns
     -------
     Scene
     """
     fmt = output_format(path)              # before any work
+    if options.get("max_frames") is None:
+        options["max_frames"] = DEFAULT_MAX_FRAMES[fmt]
     scene = build_scene(takes, **options)
     if fmt == "html":
         write_html(scene, path)

@@ -357,8 +357,13 @@ def test_gif_frame_count_and_size(takes, tmp_path):
         assert im.format == "GIF" and im.n_frames == 24 == scene.n_frames
         width, height = im.size
         assert height == 360 + 26 + 34 and width % 2 == 0 and width > 2 * 150
-        # GIF keeps frame durations in hundredths of a second: 83 ms -> 80 ms
-        assert im.info["duration"] == 80
+        # GIF keeps frame durations in hundredths of a second: 83 ms frames
+        # alternate 80 and 90 ms so that 24 frames last exactly 2 s
+        durations = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            durations.append(im.info["duration"])
+        assert set(durations) == {80, 90} and sum(durations) == 2000
         # frames differ (the figures move) and are not blank
         im.seek(0)
         first = np.asarray(im.convert("L"), dtype=np.float64)
@@ -419,7 +424,8 @@ def test_a_failure_while_writing_leaves_no_partial_file(takes, tmp_path, monkeyp
 def test_bad_bvh_names_the_file_and_writes_nothing(takes, tmp_path):
     bad = tmp_path / "broken.bvh"
     bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n", encoding="ascii")
-    with pytest.raises(HTKFormatError, match=r"broken\.bvh:5: expected OFFSET value of joint Hips"):
+    with pytest.raises(HTKFormatError,
+                       match=r"broken\.bvh:5: expected OFFSET value of joint Hips"):
         V.view_files([takes[0], bad], tmp_path / "v.html")
     assert sorted(os.listdir(tmp_path)) == ["broken.bvh"]
 
@@ -521,3 +527,18 @@ def test_cli_evaluate_view(tiny, tmp_path):
     assert res.exit_code == 0, (res.output, res.exception)
     assert f"views: 1 page(s) in {views}" in res.stdout
     assert [p.name for p in views.iterdir()] == [f"view_{tiny.takes('test')[0]}.html"]
+
+
+def test_default_frame_limit_depends_on_the_format(tmp_path):
+    # 61 s at 30 fps: within the page's limit, above the GIF's (every GIF
+    # frame is held in memory); refused before anything is drawn
+    long = tmp_path / "long.bvh"
+    write_bvh(long, walk("normal", seconds=61.0, fps=RATE, seed=0))
+    scene = V.view_files([long], tmp_path / "v.html")
+    assert scene.n_frames == 1830
+    with pytest.raises(UsageError, match=r"long\.bvh: 1830 frames are more than --max-frames "
+                                         r"1800"):
+        V.view_files([long], tmp_path / "v.gif")
+    assert not (tmp_path / "v.gif").exists()
+    assert V.view_files([long], tmp_path / "v2.html", frames=(0, 30), max_frames=30).n_frames \
+        == 30
