@@ -24,7 +24,7 @@ __all__ = ["view"]
 @click.option("--frames", "frame_range", default=None, metavar="START:END",
               help="Frames to show (END exclusive; either may be left out), in the first "
                    "take's frame numbers.")
-@click.option("--fps", type=click.FloatRange(0.1, 1000.0, min_open=False), default=None,
+@click.option("--fps", type=click.FloatRange(0.1, 1000.0), default=None,
               help="Playback frames per second (default the first take's frame rate).")
 @click.option("--highlight", type=click.FloatRange(0.0, 180.0), default=20.0,
               show_default=True, metavar="DEG",
