@@ -55,7 +55,8 @@ def float64_run(mmf, args, states, out):
     from gaitkit.decode.viterbi import decode, transcription_labels
     from gaitkit.htk.label import Transcription, find_labels, write_mlf
     from gaitkit.htk.mmf import read_mmf
-    from gaitkit.htk.network import read_dict, read_lattice
+    from gaitkit.htk.dictionary import read_dict
+    from gaitkit.htk.lattice import read_lattice
     from gaitkit.htk.param import read_param
     ms = read_mmf(mmf, hmm_list=["L", "R"])
     dictionary = read_dict("lists/dict")

@@ -24,7 +24,7 @@ from gaitkit.cli._trainio import UPDATE_FLAGS, LabelSource, MacroFiles, Session,
 from gaitkit.cli.htkargs import Switch, htk_command, parse
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.fileio import atomic_write
-from gaitkit.htk.network import read_hmm_list
+from gaitkit.htk.hmmlist import read_hmm_list
 from gaitkit.train.herest import MIN_LOG_FWD, PreparedSet, \
     accumulate_utterance, reestimate
 from gaitkit.train.stats import Accumulators, parse_update_flags

@@ -56,7 +56,7 @@ def run(argv, out=None) -> int:
     from gaitkit.htk.config import read_config
     from gaitkit.htk.label import find_labels, read_mlf
     from gaitkit.htk.mmf import read_mmf
-    from gaitkit.htk.network import read_hmm_list
+    from gaitkit.htk.hmmlist import read_hmm_list
     from gaitkit.htk.script import read_script
     from gaitkit.synth.hmgens import (DEFAULT_FRAME_PERIOD, generate_files,
                                       pdf_streams_from_config)

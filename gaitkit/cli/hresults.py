@@ -54,7 +54,7 @@ def run(argv) -> int:
     from gaitkit.decode.results import Scorer
     from gaitkit.htk.config import read_config
     from gaitkit.htk.label import find_labels, label_file_name, read_lab, read_mlf
-    from gaitkit.htk.network import read_hmm_list
+    from gaitkit.htk.hmmlist import read_hmm_list
 
     args = parse("HResults", argv, SWITCHES, min_positional=2,
                  usage="gaitkit hresults [options] labelList recFiles...")

@@ -60,7 +60,9 @@ def run(argv) -> int:
     from gaitkit.htk.label import Transcription, find_labels, label_file_name, write_lab, \
         write_mlf
     from gaitkit.htk.mmf import read_mmf
-    from gaitkit.htk.network import read_dict, read_hmm_list, read_lattice
+    from gaitkit.htk.dictionary import read_dict
+    from gaitkit.htk.hmmlist import read_hmm_list
+    from gaitkit.htk.lattice import read_lattice
     from gaitkit.htk import param as P
     from gaitkit.htk.deltas import convert_kind
     from gaitkit.htk.param import read_param

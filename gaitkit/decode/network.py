@@ -192,7 +192,7 @@ def build(graph: WordGraph, dictionary: dict, model_set) -> RecognitionNetwork:
     graph : WordGraph
     dictionary : dict of str to list of list of str
         Word -> pronunciations (each a list of model names), as
-        :func:`gaitkit.htk.network.read_dict` returns.  A word missing from
+        :func:`gaitkit.htk.dictionary.read_dict` returns.  A word missing from
         the dictionary is an error, as in HVite.
     model_set : ModelSet
 
@@ -457,8 +457,8 @@ def from_lattice(lattice, dictionary: dict, model_set) -> RecognitionNetwork:
 
     Parameters
     ----------
-    lattice : gaitkit.htk.network.Lattice
-        As :func:`gaitkit.htk.network.read_lattice` returns it.
+    lattice : gaitkit.htk.lattice.Lattice
+        As :func:`gaitkit.htk.lattice.read_lattice` returns it.
     dictionary : dict of str to list of list of str
     model_set : ModelSet
     """
@@ -466,7 +466,7 @@ def from_lattice(lattice, dictionary: dict, model_set) -> RecognitionNetwork:
 
 
 def word_graph_from_lattice(lattice) -> WordGraph:
-    """A :class:`WordGraph` from a lattice object of :mod:`gaitkit.htk.network`.
+    """A :class:`WordGraph` from a lattice object of :mod:`gaitkit.htk.lattice`.
 
     The entry is the node without predecessors and the exit the node without
     successors (HTK requires exactly one of each).

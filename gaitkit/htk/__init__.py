@@ -18,8 +18,14 @@ Submodules (import the one you need; nothing heavy is imported here):
     HCopy's read / convert / cut / concatenate / save of parameter files.
 ``label``
     Label files and master label files (MLFs).
-``network``
-    HParse word networks, dictionaries, HMM lists.
+``lattice``
+    Word networks in HTK's Standard Lattice Format (SLF).
+``dictionary``
+    Pronunciation dictionaries (HDict).
+``hmmlist``
+    HMM lists (``logical [physical]``), the one reader of them.
+``grammar``
+    HParse grammars and their compilation to a word network.
 ``mmf``
     MMF model files, text and binary.
 """

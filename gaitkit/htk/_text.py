@@ -126,3 +126,49 @@ def iter_words(line: str, lineno: int, ctx: Ctx, *, bad_octal: str,
         text, i, quoted = read_string(line, i, lineno, ctx, bad_octal=bad_octal,
                                       big_octal=big_octal)
         yield text, quoted, col
+
+
+# ---------------------------------------------------------------- network files
+
+#: the messages network files (lattices, dictionaries, HMM lists) give for bad octal escapes
+NETWORK_OCTAL = {"bad_octal": "bad octal escape",
+                   "big_octal": "octal escape larger than a byte"}
+
+
+def network_words(line: str, lineno: int, ctx: Ctx) -> list[tuple[str, bool, int]]:
+    """The strings of one line as ``(text, was_quoted, column)``, escapes decoded."""
+    return [(unbytes(text), quoted, col)
+            for text, quoted, col in iter_words(line, lineno, ctx, **NETWORK_OCTAL)]
+
+
+def rewrite_string(s: str) -> str:
+    """HShell's ``ReWriteString`` with the escape character as quote.
+
+    No surrounding quotes; ``\\`` and a leading quote are escaped, and
+    characters that are not printable ASCII (white space included) are
+    written as ``\\ooo``.
+    """
+    out = []
+    raw = s.encode("utf-8", "surrogateescape")
+    for k, c in enumerate(raw):
+        ch = chr(c)
+        if ch == "\\" or (k == 0 and ch in "\"'"):
+            out.append("\\" + ch)
+        elif 33 <= c <= 126:
+            out.append(ch)
+        else:
+            out.append("\\%03o" % c)
+    return "".join(out)
+
+
+def unbytes(s: str) -> str:
+    """Characters 0-255 from escapes back to a UTF-8 str where they form one."""
+    try:
+        return s.encode("latin-1").decode("utf-8", "surrogateescape")
+    except UnicodeEncodeError:
+        return s
+
+
+def decode_lines(data: bytes) -> list[str]:
+    """The lines of a file's bytes, undecodable bytes kept as surrogates."""
+    return data.decode("utf-8", "surrogateescape").splitlines()

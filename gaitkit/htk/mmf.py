@@ -41,11 +41,12 @@ import numpy as np
 
 from gaitkit.errors import GaitkitWarning, HTKFormatError
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
+from gaitkit.htk.hmmlist import read_hmm_entries
 from gaitkit.htk.mmf_scan import Scanner
 from gaitkit.htk.mmf_write import format_mmf, htk_transitions, write_mmf
 
 __all__ = ["read_mmf", "parse_mmf", "write_mmf", "format_mmf", "load_mmfs", "LoadResult",
-           "read_hmm_list_entries", "htk_transitions", "MINMIX"]
+           "htk_transitions", "MINMIX"]
 
 #: HTK's smallest mixture weight that is used (and written); lighter
 #: components are dropped when a model set is saved.
@@ -74,44 +75,6 @@ def _read_bytes(path: str, what: str) -> bytes:
             return f.read()
     except OSError as exc:
         raise HTKFormatError(f"cannot read the {what}: {exc.strerror}", path) from None
-
-
-# ====================================================================== HMM lists
-
-def read_hmm_list_entries(path) -> list:
-    """The ``(logical, physical)`` names of an HMM list file, in order.
-
-    A line holds a logical name and, optionally, the physical model it
-    uses; names may be quoted as in HTK.  Blank lines are skipped.
-
-    Raises
-    ------
-    HTKFormatError
-        More than two names on a line, a logical name given twice.
-    """
-    path = os.fspath(path)
-    data = _read_bytes(path, "HMM list")
-    entries, seen = [], {}
-    for lineno, raw in enumerate(data.split(b"\n"), 1):
-        if not raw.strip():
-            continue
-        sc = Scanner(raw, path)
-        names = []
-        while True:
-            sc._skip_space()
-            if sc.pos >= len(raw):
-                break
-            names.append(sc.read_string("model name"))
-        if len(names) > 2:
-            raise HTKFormatError(f"expected 'logical [physical]', found {len(names)} names",
-                                 path, line=lineno, column=1)
-        logical = names[0]
-        if logical in seen:
-            raise HTKFormatError(f"model {logical!r} listed twice (first on line "
-                                 f"{seen[logical]})", path, line=lineno, column=1)
-        seen[logical] = lineno
-        entries.append((logical, names[-1]))
-    return entries
 
 
 # ====================================================================== loading
@@ -682,7 +645,7 @@ def load_mmfs(paths, hmm_list=None) -> LoadResult:
     if hmm_list is not None:
         if isinstance(hmm_list, (str, bytes, os.PathLike)):
             list_path = os.fspath(hmm_list)
-            entries = read_hmm_list_entries(list_path)
+            entries = read_hmm_entries(list_path)
         else:
             entries = [(n, n) if isinstance(n, str) else tuple(n) for n in hmm_list]
     wanted = None if entries is None else {p for _, p in entries}

@@ -180,7 +180,7 @@ def load_model_dir(model_dir):
                              f"(make one with 'gaitkit train')")
     hmm_list = None
     if os.path.isfile(paths["models.list"]):
-        from gaitkit.htk.network import read_hmm_list
+        from gaitkit.htk.hmmlist import read_hmm_list
         hmm_list = read_hmm_list(paths["models.list"])
     model_set = read_mmf([paths["hmmdefs"]], hmm_list=hmm_list)
     with open(paths["manifest.json"], encoding="utf-8") as f:

@@ -59,7 +59,8 @@ def _network(model_set, labels, kind, corpus_dir=None, manifest=None):
         return free_loop(model_set, labels)
     if kind == "grammar":
         from gaitkit.decode.network import from_lattice
-        from gaitkit.htk.network import compile_grammar, read_dict, read_grammar
+        from gaitkit.htk.grammar import compile_grammar, read_grammar
+        from gaitkit.htk.dictionary import read_dict
         lists = manifest["lists"]
         lattice = compile_grammar(read_grammar(os.path.join(corpus_dir, lists["grammar"])))
         return from_lattice(lattice, read_dict(os.path.join(corpus_dir, lists["dict"])),

@@ -116,7 +116,8 @@ def test_float64_scores_stay_close_for_diagonal_models(decode_dir, tmp_path):
     from gaitkit.decode.viterbi import decode, transcription_labels
     from gaitkit.htk.label import Transcription, write_mlf
     from gaitkit.htk.mmf import read_mmf
-    from gaitkit.htk.network import read_dict, read_lattice
+    from gaitkit.htk.dictionary import read_dict
+    from gaitkit.htk.lattice import read_lattice
     from gaitkit.htk.param import read_param
     ms = read_mmf(MODELS["diag"], hmm_list=["L", "R"])
     net = from_lattice(read_lattice("lists/wdnet"), read_dict("lists/dict"), ms)
@@ -216,7 +217,8 @@ def test_online_decoder_with_unbounded_lag_is_the_offline_path_on_real_data(deco
     from gaitkit.decode.online import OnlineDecoder
     from gaitkit.decode.viterbi import decode
     from gaitkit.htk.mmf import read_mmf
-    from gaitkit.htk.network import read_dict, read_lattice
+    from gaitkit.htk.dictionary import read_dict
+    from gaitkit.htk.lattice import read_lattice
     from gaitkit.htk.param import read_param
     ms = read_mmf(MODELS[flavour], hmm_list=["L", "R"])
     net = from_lattice(read_lattice("lists/wdnet"), read_dict("lists/dict"), ms)

@@ -28,7 +28,8 @@ JOINTS = ("Spine", "LeftArm", "RightArm", "LeftUpLeg", "LeftLeg", "RightUpLeg", 
 TOOLS = {"HCompV": "hcompv", "HInit": "hinit", "HRest": "hrest", "HHEd": "hhed",
          "HERest": "herest", "HVite": "hvite", "HMGenS": "hmgens"}
 HPARSE = """import sys
-from gaitkit.htk.network import compile_grammar, read_grammar, write_lattice
+from gaitkit.htk.grammar import compile_grammar, read_grammar
+from gaitkit.htk.lattice import write_lattice
 args = [a for a in sys.argv[1:] if not a.startswith("-") and a not in ("1",)]
 write_lattice(args[1], compile_grammar(read_grammar(args[0])))
 """

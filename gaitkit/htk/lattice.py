@@ -1,25 +1,15 @@
-"""HTK word networks (SLF lattices), dictionaries, HMM lists, and HParse grammars.
+"""HTK word networks: Standard Lattice Format (SLF) files as HParse and HBuild write them.
 
-* A word network as HParse and HBuild write it (HTK's Standard Lattice
-  Format): header fields (``VERSION=1.0``, ``UTTERANCE=``, ``lmscale=``,
-  ``base=`` ...), a size line ``N=<nodes> L=<arcs>``, one line per node
-  (``I=`` index, ``W=`` word, ``!NULL`` for none, ``t=`` time, ``v=``
-  pronunciation variant, ``s=`` tag, ``L=`` sub-lattice) and one per arc
-  (``J=`` index, ``S=`` start node, ``E=`` end node, ``W=`` word when words
-  sit on arcs, ``a=`` acoustic, ``l=`` language-model and ``r=``
-  pronunciation log likelihoods, ``d=`` alignment).  :func:`read_lattice`
-  returns an immutable :class:`Lattice`; :func:`write_lattice` writes it the
-  way HNet's ``WriteLattice`` does (same field widths, nodes sorted by time,
-  arcs by end then start node).
-* A dictionary (HDict): ``WORD [OUTSYM] [PROB] PHONE ...`` per line, a word
-  with several lines has several pronunciations (:func:`read_dict`).
-* An HMM list: one ``logical [physical]`` pair per line
-  (:func:`read_hmm_list`, :func:`read_hmm_map`).
-* :func:`parse_grammar` / :func:`compile_grammar`: HParse's grammar notation
-  (``$var = ...;``, sequences, ``|``, ``[ ]`` optional, ``{ }`` zero or
-  more, ``< >`` one or more, ``( )`` grouping) compiled to an equivalent
-  word network (the same word sequences; the node numbering differs from
-  HParse's).
+A file holds header fields (``VERSION=1.0``, ``UTTERANCE=``, ``lmscale=``,
+``base=`` ...), a size line ``N=<nodes> L=<arcs>``, one line per node
+(``I=`` index, ``W=`` word, ``!NULL`` for none, ``t=`` time, ``v=``
+pronunciation variant, ``s=`` tag, ``L=`` sub-lattice) and one per arc
+(``J=`` index, ``S=`` start node, ``E=`` end node, ``W=`` word when words
+sit on arcs, ``a=`` acoustic, ``l=`` language-model and ``r=``
+pronunciation log likelihoods, ``d=`` alignment).  :func:`read_lattice`
+returns an immutable :class:`Lattice`; :func:`write_lattice` writes it the
+way HNet's ``WriteLattice`` does (same field widths, nodes sorted by time,
+arcs by end then start node).
 
 Log likelihoods are held in natural logarithms, whatever the file's
 ``base=`` (as HTK holds them).  Every malformed input ends in
@@ -30,34 +20,22 @@ from __future__ import annotations
 import math
 import re
 from collections import deque
-from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 from gaitkit.errors import UsageError
 from gaitkit.fileio import atomic_write
-from gaitkit.htk._text import WS as _WS
-from gaitkit.htk._text import Ctx as _Ctx
-from gaitkit.htk._text import iter_words, read_string
+from gaitkit.htk._text import NETWORK_OCTAL, WS as _WS, Ctx as _Ctx
+from gaitkit.htk._text import decode_lines, read_string, rewrite_string, unbytes
 
 __all__ = [
     "NULL_WORD",
     "LatticeNode",
     "LatticeArc",
     "Lattice",
-    "Pronunciation",
     "read_lattice",
     "parse_lattice",
     "write_lattice",
     "format_lattice",
-    "read_dict",
-    "parse_dict",
-    "write_dict",
-    "format_dict",
-    "read_hmm_list",
-    "read_hmm_map",
-    "parse_grammar",
-    "read_grammar",
-    "compile_grammar",
 ]
 
 #: The word of a node that carries none.
@@ -269,123 +247,13 @@ class Lattice:
         return default
 
 
-class Pronunciation(tuple):
-    """One pronunciation of a dictionary word: a tuple of model (phone) names.
-
-    Parameters
-    ----------
-    phones : iterable of str
-    outsym : str or None
-        The output symbol (``[OUTSYM]``): the word itself when the file
-        gives none, ``None`` for ``[]`` (output nothing).
-    prob : float or None
-        The pronunciation probability (linear, in (0, 1]); ``None`` when
-        the file gives none (HTK's default, 1: a given 1.0 is held as
-        ``None`` too, and HTK writes neither).
-    """
-
-    def __new__(cls, phones: Iterable[str], outsym: str | None = None,
-                prob: float | None = None):
-        self = super().__new__(cls, tuple(phones))
-        self.__dict__["_outsym"] = outsym
-        if prob is not None:
-            prob = float(prob)
-            if not 0.0 < prob <= 1.0:
-                raise UsageError(f"a pronunciation probability is in (0, 1], got {prob}")
-            if prob == 1.0:
-                prob = None
-        self.__dict__["_prob"] = prob
-        return self
-
-    def __setattr__(self, name, value):
-        raise AttributeError("Pronunciation is immutable")
-
-    def __reduce__(self):
-        return (Pronunciation, (tuple(self), self.outsym, self.prob))
-
-    @property
-    def phones(self) -> tuple[str, ...]:
-        """The model names, as a plain tuple."""
-        return tuple(self)
-
-    @property
-    def outsym(self) -> str | None:
-        return self.__dict__["_outsym"]
-
-    @property
-    def prob(self) -> float | None:
-        return self.__dict__["_prob"]
-
-    def __eq__(self, other):
-        if isinstance(other, Pronunciation):
-            return (tuple(self) == tuple(other) and self.outsym == other.outsym
-                    and self.prob == other.prob)
-        if isinstance(other, list):
-            return list(self) == other
-        return tuple.__eq__(self, other)
-
-    def __ne__(self, other):
-        return not self == other
-
-    __hash__ = tuple.__hash__
-
-    def __repr__(self):
-        return (f"Pronunciation({list(self)!r}, outsym={self.outsym!r}, "
-                f"prob={self.prob!r})")
-
-
-# ---------------------------------------------------------------- text scanning
-
-
-# the messages network files give for bad octal escapes
-_OCTAL_MESSAGES = {"bad_octal": "bad octal escape",
-                   "big_octal": "octal escape larger than a byte"}
-
 
 def _read_string(line: str, i: int, lineno: int, ctx: _Ctx) -> tuple[str, int, bool]:
     """HShell's ``ReadString`` on one line from column ``i`` (0-based).
 
     Returns ``(text, next_index, was_quoted)``.
     """
-    return read_string(line, i, lineno, ctx, **_OCTAL_MESSAGES)
-
-
-def _words(line: str, lineno: int, ctx: _Ctx) -> list[tuple[str, bool, int]]:
-    """The strings of one line as ``(text, was_quoted, column)``, escapes decoded."""
-    return [(_unbytes(text), quoted, col)
-            for text, quoted, col in iter_words(line, lineno, ctx, **_OCTAL_MESSAGES)]
-
-
-def _rewrite(s: str) -> str:
-    """HShell's ``ReWriteString`` with the escape character as quote.
-
-    No surrounding quotes; ``\\`` and a leading quote are escaped, and
-    characters that are not printable ASCII (white space included) are
-    written as ``\\ooo``.
-    """
-    out = []
-    raw = s.encode("utf-8", "surrogateescape")
-    for k, c in enumerate(raw):
-        ch = chr(c)
-        if ch == "\\" or (k == 0 and ch in "\"'"):
-            out.append("\\" + ch)
-        elif 33 <= c <= 126:
-            out.append(ch)
-        else:
-            out.append("\\%03o" % c)
-    return "".join(out)
-
-
-def _unbytes(s: str) -> str:
-    """Characters 0-255 from escapes back to a UTF-8 str where they form one."""
-    try:
-        return s.encode("latin-1").decode("utf-8", "surrogateescape")
-    except UnicodeEncodeError:
-        return s
-
-
-def _lines(data: bytes) -> list[str]:
-    return data.decode("utf-8", "surrogateescape").splitlines()
+    return read_string(line, i, lineno, ctx, **NETWORK_OCTAL)
 
 
 # ---------------------------------------------------------------- lattices
@@ -453,7 +321,7 @@ def _fields(line: str, lineno: int, ctx: _Ctx):
         if j >= n or line[j] in _WS:
             raise ctx.error(f"value expected after {name}=", lineno, j + 1)
         value, i, quoted = _read_string(line, j, lineno, ctx)
-        out.append((name, _unbytes(value), quoted, j + 1, col))
+        out.append((name, unbytes(value), quoted, j + 1, col))
 
 
 def _from_base(value: float, base: float) -> float:
@@ -639,7 +507,7 @@ def parse_lattice(data: str | bytes, path=None) -> Lattice:
     if isinstance(data, str):
         data = data.encode("utf-8", "surrogateescape")
     ctx = _Ctx(path)
-    lines = _lines(data)
+    lines = decode_lines(data)
     subs = []
     pos = 0
     while True:
@@ -711,13 +579,13 @@ def _format_one(lat: Lattice) -> list[str]:
                 parts.append("t=%-5.2f " % (node.time or 0.0))
             if not words_on_arcs:
                 if node.sublat is not None:
-                    parts.append("L=%-19s " % _rewrite(node.sublat))
+                    parts.append("L=%-19s " % rewrite_string(node.sublat))
                 elif node.word is not None:
-                    parts.append("W=%-19s " % _rewrite(node.word))
+                    parts.append("W=%-19s " % rewrite_string(node.word))
                     if node.pron is not None and node.pron >= 0:
                         parts.append("v=%-2d " % node.pron)
                     if node.tag is not None:
-                        parts.append("s=%-19s " % _rewrite(node.tag))
+                        parts.append("s=%-19s " % rewrite_string(node.tag))
                 else:
                     parts.append("W=%-19s " % NULL_WORD)
             out.append("".join(parts) + "\n")
@@ -729,7 +597,7 @@ def _format_one(lat: Lattice) -> list[str]:
         parts = ["J=%-5d " % new, "S=%-4d " % rank[arc.start], "E=%-4d " % rank[arc.end]]
         if words_on_arcs:
             word = arc.word if arc.word is not None else lat.nodes[arc.end].word
-            parts.append("W=%-19s " % (NULL_WORD if word is None else _rewrite(word)))
+            parts.append("W=%-19s " % (NULL_WORD if word is None else rewrite_string(word)))
             if arc.pron is not None and arc.pron >= 0:
                 parts.append("v=%-2d " % arc.pron)
         if arc.log_acoustic is not None:
@@ -775,509 +643,3 @@ def write_lattice(path, lattice: Lattice) -> None:
     text = format_lattice(lattice)
     with atomic_write(path, "wb") as f:
         f.write(text.encode("utf-8", "surrogateescape"))
-
-
-# ---------------------------------------------------------------- dictionaries
-
-
-def parse_dict(data: str | bytes, path=None) -> dict[str, list[Pronunciation]]:
-    """Parse an HTK dictionary (see :func:`read_dict`)."""
-    if isinstance(data, str):
-        data = data.encode("utf-8", "surrogateescape")
-    ctx = _Ctx(path)
-    out: dict[str, list[Pronunciation]] = {}
-    for k, line in enumerate(_lines(data)):
-        lineno = k + 1
-        toks = _words(line, lineno, ctx)
-        if not toks:
-            continue
-        word = toks[0][0]
-        if word == "":
-            raise ctx.error("empty word name", lineno, toks[0][2])
-        outsym: str | None = word
-        prob = None
-        phones = []
-        outsym_given = False
-        for text, quoted, col in toks[1:]:
-            if not quoted and len(text) >= 2 and text[0] == "[" and text[-1] == "]":
-                if outsym_given or phones or prob is not None:
-                    raise ctx.error(f"only one output symbol, before the phones, is "
-                                    f"allowed for word {word!r}", lineno, col)
-                outsym_given = True
-                outsym = text[1:-1] or None
-                continue
-            if not phones and prob is None and not quoted and text[:1] in "0123456789.+-":
-                try:
-                    value = float(text)
-                except ValueError:
-                    raise ctx.error(f"malformed pronunciation probability {text!r}",
-                                    lineno, col) from None
-                if not 0.0 < value <= 1.0:
-                    raise ctx.error(f"pronunciation probability {text} is outside (0, 1]",
-                                    lineno, col)
-                prob = value
-                continue
-            if text == "":
-                raise ctx.error("empty phone name", lineno, col)
-            phones.append(text)
-        if word == NULL_WORD and phones:
-            raise ctx.error("the !NULL word cannot have a pronunciation", lineno,
-                            toks[1][2])
-        out.setdefault(word, []).append(Pronunciation(phones, outsym, prob))
-    return out
-
-
-def read_dict(path) -> dict[str, list[Pronunciation]]:
-    """Read an HTK pronunciation dictionary.
-
-    Each non-blank line is ``WORD [OUTSYM] [PROB] PHONE ...``; a word on
-    several lines has several pronunciations, in file order.
-
-    Returns
-    -------
-    dict of str to list of Pronunciation
-        Each pronunciation is a tuple of model names, with ``outsym`` and
-        ``prob`` attributes.
-    """
-    with open(path, "rb") as f:
-        data = f.read()
-    return parse_dict(data, path)
-
-
-def _pad(n: int, minimum: int) -> str:
-    return " " * max(n, minimum)
-
-
-def format_dict(dictionary) -> str:
-    """The text HDict's ``WriteDict`` writes (words sorted, padded columns)."""
-    width = 16
-    with_out = False
-    with_probs = False
-    for word, prons in dictionary.items():
-        for pron in prons:
-            outsym = getattr(pron, "outsym", word)
-            if outsym != word:
-                with_out = True
-            if getattr(pron, "prob", None) is not None:
-                with_probs = True
-    lines = []
-    for word in sorted(dictionary, key=lambda w: w.encode("utf-8", "surrogateescape")):
-        for pron in dictionary[word]:
-            name = _rewrite(word)
-            parts = [name, _pad(width - len(name), 1)]
-            outsym = getattr(pron, "outsym", word)
-            if outsym is None:
-                parts.append("[]" + _pad(width - 2, 0))
-            elif outsym != word:
-                o = _rewrite(outsym)
-                parts.append(f"[{o}]" + _pad(width - len(o) - 2, 0))
-            elif with_out:
-                parts.append(_pad(width, 0))
-            if with_probs:
-                prob = getattr(pron, "prob", None)
-                if prob is not None and prob < 1.0:
-                    parts.append(" %8.6f" % prob)
-                else:
-                    parts.append(_pad(9, 0))
-            for phone in pron:
-                parts.append(" " + _rewrite(phone))
-            lines.append("".join(parts) + "\n")
-    return "".join(lines)
-
-
-def write_dict(path, dictionary) -> None:
-    """Write a dictionary as HDict's ``WriteDict`` (HDMan) does (atomically)."""
-    text = format_dict(dictionary)
-    with atomic_write(path, "wb") as f:
-        f.write(text.encode("utf-8", "surrogateescape"))
-
-
-# ---------------------------------------------------------------- HMM lists
-
-
-def _read_hmm_pairs(path) -> list[tuple[str, str, int]]:
-    ctx = _Ctx(path)
-    with open(path, "rb") as f:
-        data = f.read()
-    out = []
-    seen = {}
-    for k, line in enumerate(_lines(data)):
-        lineno = k + 1
-        toks = [(text, col) for text, _, col in _words(line, lineno, ctx)]
-        if not toks:
-            continue
-        if len(toks) > 2:
-            raise ctx.error(f"an HMM list line holds a logical name and optionally a "
-                            f"physical one, found {len(toks)} names", lineno, toks[2][1])
-        logical = toks[0][0]
-        physical = toks[1][0] if len(toks) == 2 else logical
-        if logical == "" or physical == "":
-            raise ctx.error("empty HMM name", lineno, toks[0][1])
-        if logical in seen:
-            raise ctx.error(f"HMM {logical!r} is listed twice (first on line "
-                            f"{seen[logical]})", lineno, toks[0][1])
-        seen[logical] = lineno
-        out.append((logical, physical, lineno))
-    return out
-
-
-def read_hmm_list(path) -> list[str]:
-    """The logical model names of an HMM list, in file order.
-
-    Each line is ``logical [physical]``; see :func:`read_hmm_map` for the
-    physical names.
-    """
-    return [logical for logical, _, _ in _read_hmm_pairs(path)]
-
-
-def read_hmm_map(path) -> dict[str, str]:
-    """An HMM list as ``{logical: physical}`` (physical = logical when not given)."""
-    return {logical: physical for logical, physical, _ in _read_hmm_pairs(path)}
-
-
-# ---------------------------------------------------------------- HParse grammars
-
-
-@dataclass(frozen=True)
-class _Word:
-    name: str
-
-
-@dataclass(frozen=True)
-class _Seq:
-    items: tuple
-
-
-@dataclass(frozen=True)
-class _Alt:
-    items: tuple
-
-
-@dataclass(frozen=True)
-class _Rep:
-    item: object
-    kind: str  # "opt" [ ], "star" { }, "plus" < >
-
-
-_META = set("()[]{}<>|=;$")
-
-
-class _GrammarLexer:
-    def __init__(self, text: str, ctx: _Ctx):
-        self.toks = []
-        for k, line in enumerate(text.splitlines()):
-            lineno = k + 1
-            i, n = 0, len(line)
-            while i < n:
-                c = line[i]
-                if c in _WS:
-                    i += 1
-                    continue
-                if c == "#":
-                    break
-                if c in "<>" and line[i:i + 2] in ("<<", ">>"):
-                    raise ctx.error("HParse's '<< >>' context loops are not supported",
-                                    lineno, i + 1)
-                if c in _META:
-                    self.toks.append((c, c, lineno, i + 1))
-                    i += 1
-                    continue
-                j = i
-                while j < n and line[j] not in _WS and line[j] not in _META \
-                        and line[j] != "#":
-                    j += 1
-                self.toks.append(("word", line[i:j], lineno, i + 1))
-                i = j
-        self.pos = 0
-        self.ctx = ctx
-        lines = text.splitlines() or [""]
-        self.eof = ("eof", "", len(lines), len(lines[-1]) + 1)
-
-    def peek(self):
-        return self.toks[self.pos] if self.pos < len(self.toks) else self.eof
-
-    def take(self, kind=None):
-        tok = self.peek()
-        if kind is not None and tok[0] != kind:
-            found = "the end of the grammar" if tok[0] == "eof" else repr(tok[1])
-            raise self.ctx.error(f"{kind!r} expected, found {found}", tok[2], tok[3])
-        self.pos += 1
-        return tok
-
-
-def parse_grammar(text: str, path=None):
-    """Parse HParse's grammar notation into an expression tree.
-
-    The grammar is a sequence of variable definitions ``$name = expr ;``
-    followed by the main expression ``( expr )``.  An expression is a
-    sequence of terms separated by ``|`` (alternatives); a term is a word,
-    ``$name``, ``( expr )``, ``[ expr ]`` (optional), ``{ expr }`` (zero or
-    more) or ``< expr >`` (one or more).  ``#`` starts a comment.
-
-    Returns
-    -------
-    object
-        The expression tree, consumed by :func:`compile_grammar`.
-    """
-    ctx = _Ctx(path)
-    lex = _GrammarLexer(text, ctx)
-    variables: dict[str, object] = {}
-
-    def expr():
-        alts = [seq()]
-        while lex.peek()[0] == "|":
-            lex.take("|")
-            alts.append(seq())
-        return alts[0] if len(alts) == 1 else _Alt(tuple(alts))
-
-    def seq():
-        items = []
-        while lex.peek()[0] in ("word", "$", "(", "[", "{", "<"):
-            items.append(term())
-        if not items:
-            tok = lex.peek()
-            found = "the end of the grammar" if tok[0] == "eof" else repr(tok[1])
-            raise ctx.error(f"a word, $variable or bracket expected, found {found}",
-                            tok[2], tok[3])
-        return items[0] if len(items) == 1 else _Seq(tuple(items))
-
-    closing = {"(": ")", "[": "]", "{": "}", "<": ">"}
-    kinds = {"(": None, "[": "opt", "{": "star", "<": "plus"}
-
-    def term():
-        tok = lex.peek()
-        if tok[0] == "word":
-            lex.take()
-            return _Word(tok[1])
-        if tok[0] == "$":
-            lex.take()
-            name_tok = lex.take("word")
-            if name_tok[1] not in variables:
-                raise ctx.error(f"variable ${name_tok[1]} is used before it is defined",
-                                name_tok[2], name_tok[3])
-            return variables[name_tok[1]]
-        lex.take()
-        inner = expr()
-        lex.take(closing[tok[0]])
-        kind = kinds[tok[0]]
-        return inner if kind is None else _Rep(inner, kind)
-
-    while lex.peek()[0] == "$":
-        lex.take("$")
-        name_tok = lex.take("word")
-        lex.take("=")
-        variables[name_tok[1]] = expr()
-        lex.take(";")
-    tok = lex.peek()
-    if tok[0] != "(":
-        found = "the end of the grammar" if tok[0] == "eof" else repr(tok[1])
-        raise ctx.error(f"the main expression '( ... )' expected, found {found}",
-                        tok[2], tok[3])
-    lex.take("(")
-    main = expr()
-    lex.take(")")
-    tok = lex.peek()
-    if tok[0] != "eof":
-        raise ctx.error(f"text after the main expression: {tok[1]!r}", tok[2], tok[3])
-    return main
-
-
-def read_grammar(path):
-    """Read and parse an HParse grammar file (see :func:`parse_grammar`)."""
-    with open(path, "rb") as f:
-        text = f.read().decode("utf-8", "surrogateescape")
-    return parse_grammar(text, path)
-
-
-class _Builder:
-    def __init__(self):
-        self.words: list[str | None] = []
-        self.arcs: set[tuple[int, int]] = set()
-
-    def node(self, word=None) -> int:
-        self.words.append(word)
-        return len(self.words) - 1
-
-    def arc(self, a, b):
-        self.arcs.add((a, b))
-
-    def build(self, e) -> tuple[int, int]:
-        """Fragment (entry node, exit node) for expression `e`."""
-        if isinstance(e, _Word):
-            n = self.node(None if e.name == NULL_WORD else e.name)
-            return n, n
-        if isinstance(e, _Seq):
-            first_in, prev_out = self.build(e.items[0])
-            for item in e.items[1:]:
-                i, o = self.build(item)
-                self.arc(prev_out, i)
-                prev_out = o
-            return first_in, prev_out
-        if isinstance(e, _Alt):
-            s, t = self.node(), self.node()
-            for item in e.items:
-                i, o = self.build(item)
-                self.arc(s, i)
-                self.arc(o, t)
-            return s, t
-        if isinstance(e, _Rep):
-            s, t = self.node(), self.node()
-            i, o = self.build(e.item)
-            self.arc(s, i)
-            if e.kind == "opt":
-                self.arc(o, t)
-                self.arc(s, t)
-            elif e.kind == "star":
-                self.arc(o, s)
-                self.arc(s, t)
-            else:  # plus
-                self.arc(o, t)
-                self.arc(t, s)
-            return s, t
-        raise UsageError(f"not a grammar expression: {e!r}")
-
-
-def _merge_null_cycles(words, arcs):
-    """Merge every cycle of !NULL nodes into one node (same language, no null loops).
-
-    Returns the new arcs (node numbers kept; merged nodes point to their
-    representative, the others are left without arcs).
-    """
-    null = [w is None for w in words]
-    succ = {i: [] for i in range(len(words))}
-    for a, b in arcs:
-        if null[a] and null[b]:
-            succ[a].append(b)
-    # Tarjan's strongly connected components on the !NULL subgraph
-    index, low, on_stack, stack, comp = {}, {}, set(), [], {}
-    counter = [0]
-
-    def visit(v):
-        work = [(v, iter(succ[v]))]
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on_stack.add(v)
-        while work:
-            node, it = work[-1]
-            advanced = False
-            for w in it:
-                if w not in index:
-                    index[w] = low[w] = counter[0]
-                    counter[0] += 1
-                    stack.append(w)
-                    on_stack.add(w)
-                    work.append((w, iter(succ[w])))
-                    advanced = True
-                    break
-                if w in on_stack:
-                    low[node] = min(low[node], index[w])
-            if advanced:
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[node])
-            if low[node] == index[node]:
-                members = []
-                while True:
-                    w = stack.pop()
-                    on_stack.discard(w)
-                    members.append(w)
-                    if w == node:
-                        break
-                rep = min(members)
-                for w in members:
-                    comp[w] = rep
-
-    for v in range(len(words)):
-        if null[v] and v not in index:
-            visit(v)
-    out = set()
-    for a, b in arcs:
-        a, b = comp.get(a, a), comp.get(b, b)
-        if a == b and null[a]:
-            continue
-        out.add((a, b))
-    return sorted(out)
-
-
-def _remove_nulls(words, arcs, keep):
-    """Bypass !NULL nodes with one predecessor or one successor (same language)."""
-    succ = {i: set() for i in range(len(words))}
-    pred = {i: set() for i in range(len(words))}
-    for a, b in arcs:
-        succ[a].add(b)
-        pred[b].add(a)
-    alive = set(range(len(words)))
-    changed = True
-    while changed:
-        changed = False
-        for n in sorted(alive):
-            if words[n] is not None or n in keep:
-                continue
-            ins, outs = pred[n] - {n}, succ[n] - {n}
-            if len(ins) != 1 and len(outs) != 1:
-                continue
-            for p in ins:
-                succ[p].discard(n)
-            for s in outs:
-                pred[s].discard(n)
-            for p in ins:
-                for s in outs:
-                    if p == s and words[p] is None:
-                        continue  # a !NULL self-loop accepts nothing new
-                    succ[p].add(s)
-                    pred[s].add(p)
-            alive.discard(n)
-            succ[n], pred[n] = set(), set()
-            changed = True
-    order = sorted(alive)
-    new = {old: k for k, old in enumerate(order)}
-    out_arcs = sorted((new[a], new[b]) for a in order for b in succ[a])
-    return [words[i] for i in order], out_arcs, new
-
-
-def compile_grammar(grammar) -> Lattice:
-    """A word network accepting the word sequences of an HParse grammar.
-
-    Cycles made only of ``!NULL`` nodes (e.g. from ``< [ a ] >``) are merged
-    into one node, so a decoder never meets a loop that consumes nothing.
-
-    Parameters
-    ----------
-    grammar : str or expression tree
-        Grammar text (parsed with :func:`parse_grammar`) or its parse.
-
-    Returns
-    -------
-    Lattice
-        One ``!NULL`` start node, one ``!NULL`` end node, a node per word
-        occurrence, and ``!NULL`` nodes only where they are needed.  The
-        language equals HParse's network for the same grammar; node and arc
-        numbering differ.
-    """
-    if isinstance(grammar, str):
-        grammar = parse_grammar(grammar)
-    b = _Builder()
-    start = b.node()
-    i, o = b.build(grammar)
-    end = b.node()
-    b.arc(start, i)
-    b.arc(o, end)
-    arcs = _merge_null_cycles(b.words, sorted(b.arcs))
-    words, arcs, new = _remove_nulls(b.words, arcs, keep={start, end})
-    # nodes merged away by the cycle merge are left without arcs: drop them
-    used = {a for a, _ in arcs} | {e for _, e in arcs} | {new[start], new[end]}
-    if len(used) != len(words):
-        keep_ids = sorted(used)
-        renum = {old: k for k, old in enumerate(keep_ids)}
-        words = [words[i] for i in keep_ids]
-        arcs = [(renum[a], renum[e]) for a, e in arcs]
-        new = {k: renum[v] for k, v in new.items() if v in renum}
-    nodes = tuple(LatticeNode(word=w) for w in words)
-    lat_arcs = tuple(LatticeArc(s, e) for s, e in arcs)
-    lat = Lattice(nodes, lat_arcs, (("VERSION", "1.0"),))
-    if lat.start_nodes != [new[start]] or lat.end_nodes != [new[end]]:
-        raise UsageError("the grammar does not give a network with one start and one "
-                         "end node (is it all optional loops?)")
-    return lat

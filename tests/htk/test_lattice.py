@@ -1,4 +1,4 @@
-"""Word networks (SLF), dictionaries, HMM lists and HParse grammars."""
+"""Word networks in HTK's Standard Lattice Format (SLF)."""
 from __future__ import annotations
 
 import math
@@ -8,26 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gaitkit.errors import HTKFormatError, UsageError
-from gaitkit.htk.network import (
-    Lattice,
-    LatticeArc,
-    LatticeNode,
-    Pronunciation,
-    compile_grammar,
-    format_dict,
-    format_lattice,
-    parse_dict,
-    parse_grammar,
-    parse_lattice,
-    read_dict,
-    read_grammar,
-    read_hmm_list,
-    read_hmm_map,
-    read_lattice,
-    write_dict,
-    write_lattice,
-)
+from gaitkit.errors import HTKFormatError
+from gaitkit.htk.lattice import Lattice, LatticeArc, LatticeNode, format_lattice, parse_lattice, read_lattice, write_lattice
 
 
 @pytest.fixture
@@ -66,48 +48,6 @@ def test_wdnet_language_is_the_grammar(lists):
             other = "R" if first == "L" else "L"
             expected.add(tuple(first if k % 2 == 0 else other for k in range(n)))
     assert lang == expected
-
-
-def test_compiled_grammar_accepts_what_hparse_accepts(lists):
-    hparse = read_lattice(lists / "wdnet")
-    ours = read_grammar(lists / "grammar")
-    net = compile_grammar(ours)
-    assert (net.num_nodes, net.num_arcs) == (8, 12)  # HParse: 9 nodes, 13 arcs
-    for n in range(1, 12):
-        assert net.language(n) == hparse.language(n), n
-    # and it writes and reads back
-    text = format_lattice(net)
-    assert format_lattice(parse_lattice(text)) == text
-
-
-@pytest.mark.parametrize("grammar, sentences", [
-    ("( a b c )", {("a", "b", "c")}),
-    ("( a | b c )", {("a",), ("b", "c")}),
-    ("( a [ b ] c )", {("a", "c"), ("a", "b", "c")}),
-    ("( a { b } )", {("a",), ("a", "b"), ("a", "b", "b"), ("a", "b", "b", "b")}),
-    ("( < a > )", {("a",), ("a", "a"), ("a", "a", "a"), ("a", "a", "a", "a")}),
-    ("$x = p | q;\n( $x $x )", {("p", "p"), ("p", "q"), ("q", "p"), ("q", "q")}),
-    ("# comment\n( a ( b | c ) )  # more\n", {("a", "b"), ("a", "c")}),
-    ("( a !NULL b )", {("a", "b")}),
-    ("( { a } b )", {("b",), ("a", "b"), ("a", "a", "b"), ("a", "a", "a", "b")}),
-])
-def test_grammar_languages(grammar, sentences):
-    assert compile_grammar(grammar).language(4) == sentences
-
-
-@pytest.mark.parametrize("grammar, place, match", [
-    ("a b", "1:1", "main expression"),
-    ("( a b", "1:6", r"'\)' expected, found the end"),
-    ("( a ) b", "1:7", "text after the main expression"),
-    ("( $v )", "1:4", r"\$v is used before it is defined"),
-    ("$v = a )", "1:8", "';' expected, found '\\)'"),
-    ("( a | )", "1:7", "a word, \\$variable or bracket expected"),
-    ("( << a >> )", "1:3", "not supported"),
-    ("( [ a } )", "1:7", r"'\]' expected"),
-])
-def test_grammar_errors(grammar, place, match):
-    with pytest.raises(HTKFormatError, match=rf"^gram:{place}: .*{match}"):
-        parse_grammar(grammar, "gram")
 
 
 # ------------------------------------------------------------ lattice fields
@@ -248,153 +188,3 @@ def test_generated_corrupt_lattices_only_raise_format_errors(lists):
             out = format_lattice(lat)
             assert format_lattice(parse_lattice(out)) == out, (seed, text)
     assert raised > 500, f"seed {seed}: only {raised} corruptions were detected"
-
-
-# ------------------------------------------------------------ dictionaries
-
-
-def test_fixture_dict(lists):
-    d = read_dict(lists / "dict")
-    assert d == {"L": [["L"]], "R": [["R"]]}
-    assert d["L"][0].outsym == "L" and d["L"][0].prob is None
-
-
-def test_dict_fields():
-    d = parse_dict("A [] \nB [b] 0.5 x y\nB z\n\"C D\" 1 c\n!NULL []\n")
-    assert d["A"] == [Pronunciation([], None)]
-    assert d["B"] == [Pronunciation(["x", "y"], "b", 0.5), Pronunciation(["z"], "B")]
-    assert d["C D"][0].prob is None  # 1 is HTK's default
-    assert d["B"][0].phones == ("x", "y")
-    assert parse_dict(format_dict(d)) == d
-
-
-def test_dict_write_matches_hdict_layout(tmp_path):
-    d = {"R": [Pronunciation(["R"], "R")], "L": [Pronunciation(["L"], "L")]}
-    write_dict(tmp_path / "d", d)
-    assert (tmp_path / "d").read_text() == "L                L\nR                R\n"
-
-
-@pytest.mark.parametrize("text, place, match", [
-    ("A x [o]\n", "1:5", "only one output symbol"),
-    ("A 1.5 x\n", "1:3", r"outside \(0, 1\]"),
-    ("A 0 x\n", "1:3", r"outside \(0, 1\]"),
-    ("A 1x y\n", "1:3", "malformed pronunciation probability"),
-    ("A \"x\n", "1:3", "unterminated"),
-    ("!NULL a\n", "1:7", "cannot have a pronunciation"),
-])
-def test_corrupt_dicts(text, place, match):
-    with pytest.raises(HTKFormatError, match=rf"^dict:{place}: .*{match}"):
-        parse_dict(text, "dict")
-
-
-def test_pronunciation_is_immutable():
-    p = Pronunciation(["a"], "w", 0.5)
-    with pytest.raises(AttributeError, match="immutable"):
-        p.prob = 1.0
-    with pytest.raises(UsageError, match=r"in \(0, 1\]"):
-        Pronunciation(["a"], "w", 2.0)
-
-
-# ------------------------------------------------------------ HMM lists
-
-
-def test_hmm_list(lists, tmp_path):
-    assert read_hmm_list(lists / "models.list") == ["L", "R"]
-    path = tmp_path / "tied.list"
-    path.write_text("a\nb a\n\n  c  \n")
-    assert read_hmm_list(path) == ["a", "b", "c"]
-    assert read_hmm_map(path) == {"a": "a", "b": "a", "c": "c"}
-
-
-@pytest.mark.parametrize("text, place, match", [
-    ("a\na\n", "2:1", "listed twice"),
-    ("a b c\n", "1:5", "found 3 names"),
-    ("'a\n", "1:1", "unterminated"),
-])
-def test_corrupt_hmm_lists(tmp_path, text, place, match):
-    path = tmp_path / "list"
-    path.write_text(text)
-    with pytest.raises(HTKFormatError, match=rf"list:{place}: .*{match}"):
-        read_hmm_list(path)
-
-
-# ------------------------------------------------------------ grammar law
-
-_leaf = st.sampled_from(["a", "b", "c", "!NULL"])
-
-
-def _tree():
-    return st.recursive(
-        _leaf,
-        lambda inner: st.one_of(
-            st.tuples(st.just("seq"), st.lists(inner, min_size=2, max_size=3)),
-            st.tuples(st.just("alt"), st.lists(inner, min_size=2, max_size=3)),
-            st.tuples(st.sampled_from(["opt", "star", "plus", "group"]), inner)),
-        max_leaves=6)
-
-
-def _text(t) -> str:
-    if isinstance(t, str):
-        return t
-    kind, body = t
-    if kind == "seq":
-        return " ".join(_text(x) for x in body)
-    if kind == "alt":
-        return "( " + " | ".join(_text(x) for x in body) + " )"
-    left, right = {"opt": "[]", "star": "{}", "plus": "<>", "group": "()"}[kind]
-    return f"{left} {_text(body)} {right}"
-
-
-def _lang(t, n) -> set:
-    """The word sequences of at most n words, straight from the definition."""
-    def cat(xs, ys):
-        return {x + y for x in xs for y in ys if len(x + y) <= n}
-
-    if isinstance(t, str):
-        return {()} if t == "!NULL" else {(t,)}
-    kind, body = t
-    if kind == "seq":
-        out = {()}
-        for x in body:
-            out = cat(out, _lang(x, n))
-        return out
-    if kind == "alt":
-        return set().union(*(_lang(x, n) for x in body))
-    inner = _lang(body, n)
-    if kind == "group":
-        return inner
-    if kind == "opt":
-        return inner | {()}
-    star = {()}
-    while True:
-        grown = star | cat(star, inner)
-        if grown == star:
-            break
-        star = grown
-    return star if kind == "star" else cat(inner, star)
-
-
-def _has_null_cycle(net) -> bool:
-    succ = {i: [a.end for a in net.arcs if a.start == i and net.nodes[a.end].word is None]
-            for i, node in enumerate(net.nodes) if node.word is None}
-    state = {}
-
-    def dfs(v):
-        state[v] = 1
-        for w in succ.get(v, []):
-            if state.get(w) == 1 or (w not in state and dfs(w)):
-                return True
-        state[v] = 2
-        return False
-
-    return any(dfs(v) for v in succ if v not in state)
-
-
-@settings(max_examples=150, deadline=None)
-@given(_tree())
-def test_compiled_grammar_language_law(tree):
-    text = f"( {_text(tree)} )"
-    net = compile_grammar(text)
-    assert net.language(4) == _lang(tree, 4), text
-    assert not _has_null_cycle(net), text
-    assert len(net.start_nodes) == 1 and len(net.end_nodes) == 1
