@@ -97,6 +97,21 @@ PRESETS = {
                       "forearm{s}": "lower_arm", "hand{s}": "hand",
                       "thigh{s}": "upper_leg", "shin{s}": "lower_leg",
                       "foot{s}": "foot", "toe{s}": "toes"}, ".L", ".R"),
+    # 3ds Max Character Studio's Biped: "Bip01" (older Max) or "Bip001"
+    # (Max 2009 and later) before every name; the side sits between spaces.
+    "biped": {name: role
+              for prefix in ("Bip01", "Bip001")
+              for name, role in _table({
+                  prefix: "pelvis", f"{prefix} Pelvis": "pelvis",
+                  f"{prefix} Spine": "spine", f"{prefix} Spine1": "spine",
+                  f"{prefix} Spine2": "chest", f"{prefix} Spine3": "chest",
+                  f"{prefix} Neck": "neck", f"{prefix} Neck1": "neck",
+                  f"{prefix} Head": "head",
+                  f"{prefix}{{s}}Clavicle": "shoulder", f"{prefix}{{s}}UpperArm": "upper_arm",
+                  f"{prefix}{{s}}Forearm": "lower_arm", f"{prefix}{{s}}Hand": "hand",
+                  f"{prefix}{{s}}Thigh": "upper_leg", f"{prefix}{{s}}Calf": "lower_leg",
+                  f"{prefix}{{s}}Foot": "foot", f"{prefix}{{s}}Toe0": "toes"},
+                  " L ", " R ").items()},
     "smpl": _table({"Pelvis": "pelvis", "Spine1": "spine", "Spine2": "spine",
                     "Spine3": "chest", "Neck": "neck", "Head": "head",
                     "{s}Collar": "shoulder", "{s}Shoulder": "upper_arm",

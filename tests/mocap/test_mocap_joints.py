@@ -13,9 +13,13 @@ MIXAMO = ["Hips", "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftShoulder", "
 CMU = ["root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head",
        "lclavicle", "lhumerus", "lradius", "lwrist", "rhipjoint", "rfemur", "rtibia", "rfoot",
        "rtoes"]
+BIPED = ["Bip01", "Bip01 Pelvis", "Bip01 Spine", "Bip01 Spine1", "Bip01 Neck", "Bip01 Head",
+         "Bip01 L Clavicle", "Bip01 L UpperArm", "Bip01 L Forearm", "Bip01 L Hand",
+         "Bip01 R Thigh", "Bip01 R Calf", "Bip01 R Foot", "Bip01 R Toe0"]
 
 
-@pytest.mark.parametrize("names,preset", [(BANDAI, "bandai"), (MIXAMO, "mixamo"), (CMU, "cmu")])
+@pytest.mark.parametrize("names,preset", [(BANDAI, "bandai"), (MIXAMO, "mixamo"), (CMU, "cmu"),
+                                         (BIPED, "biped")])
 def test_auto_picks_the_preset_that_knows_the_names(names, preset):
     assert joint_roles(names) == joint_roles(names, preset)
     assert all(r is not None for r in joint_roles(names).values())
@@ -28,6 +32,15 @@ def test_roles_of_the_three_namings_agree():
     assert joint_roles(CMU)["rfemur"] == "upper_leg_r"
     assert joint_roles(CMU)["lhumerus"] == "upper_arm_l"
     assert joint_roles(CMU)["rhipjoint"] == "hip_joint_r"
+    assert joint_roles(BIPED)["Bip01 R Thigh"] == "upper_leg_r"
+    assert joint_roles(BIPED)["Bip01 L Forearm"] == "lower_arm_l"
+    assert joint_roles(BIPED)["Bip01"] == "pelvis"
+
+
+def test_biped_preset_knows_both_prefixes():
+    newer = [n.replace("Bip01", "Bip001") for n in BIPED]
+    assert joint_roles(newer, "biped") == {n.replace("Bip01", "Bip001"): r
+                                           for n, r in joint_roles(BIPED, "biped").items()}
 
 
 @pytest.mark.parametrize("name,role", [
