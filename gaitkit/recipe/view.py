@@ -660,7 +660,8 @@ def build_scene(takes, *, frames=None, azimuth=0.0, elevation=10.0, fps=None,
     all_xy = np.concatenate([xy.reshape(-1, 2) for xy in shown])
     lo, hi = all_xy.min(axis=0), all_xy.max(axis=0)
     height = max(hi[1] - lo[1], 1e-9)
-    width = max(hi[0] - lo[0], 0.55 * height)
+    # overlaid takes share one panel: wide enough for their stacked captions
+    width = max(hi[0] - lo[0], (0.8 if overlay else 0.55) * height)
     cx = 0.5 * (lo[0] + hi[0])
     bounds = (cx - 0.62 * width, cx + 0.62 * width, lo[1] - 0.06 * height, hi[1] + 0.04 * height)
     ticks = _ground_ticks(kin[0][0], forward, basis, centres[0], height)

@@ -542,3 +542,16 @@ def test_default_frame_limit_depends_on_the_format(tmp_path):
     assert not (tmp_path / "v.gif").exists()
     assert V.view_files([long], tmp_path / "v2.html", frames=(0, 30), max_frames=30).n_frames \
         == 30
+
+
+def test_a_single_frame_and_a_standing_take(tmp_path):
+    m = walk("normal", seconds=1.0, fps=RATE, seed=0)
+    still = Motion(m.skeleton, m.frame_time, np.repeat(m.values[:1], 5, axis=0), "still")
+    scene = V.build_scene([V.ViewTake(still, "still"), V.ViewTake(m, "walk")], frames=(0, 1))
+    assert scene.n_frames == 1
+    np.testing.assert_allclose(scene.takes[0].xy, scene.takes[1].xy, rtol=0, atol=1e-9)
+    # standing still: no travel, the walk direction comes from the feet
+    scene = V.build_scene([V.ViewTake(still, "still")])
+    assert scene.n_frames == 5 and np.all(np.isfinite(scene.takes[0].xy))
+    V.write_html(scene, tmp_path / "still.html")
+    assert page_data(tmp_path / "still.html")["n_frames"] == 5
