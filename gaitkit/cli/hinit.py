@@ -1,4 +1,4 @@
-"""``gaitkit hinit``: HInit's command line over :func:`gaitkit.train.hinit.hinit`.
+"""``gaitkit hinit``: HInit's command line over :func:`gaitkit.train.hinit.run`.
 
 Usage: ``gaitkit hinit [options] hmm dataFiles...``.  Switches as HInit:
 ``-e f`` convergence epsilon (1e-4), ``-i N`` maximum iterations (20),
@@ -25,59 +25,15 @@ stops the run with an error naming the model, state and file.
 """
 from __future__ import annotations
 
-from gaitkit.cli._segtools import flag_words, load_segments, model_summary, say_regularised
-from gaitkit.cli._trainio import EPSILON, FILE_SWITCHES, MIN_SEGMENTS, MIN_VARIANCE, \
-    OUTPUT_NAME, SEGMENT_LABEL, UPDATE_FLAGS, start_prototype_run
-from gaitkit.cli.htkargs import Switch, htk_command
-from gaitkit.train.hinit import DEFAULT_MIN_VAR, hinit as run_hinit_core
+from gaitkit.cli.htkargs import htk_command
+from gaitkit.train.hinit import HInitOptions, run
 
-__all__ = ["hinit", "run_hinit", "SWITCHES"]
-
-SWITCHES = (
-    *FILE_SWITCHES,
-    EPSILON,
-    Switch("i", (int,), low=0, help="maximum iterations"),
-    SEGMENT_LABEL,
-    MIN_SEGMENTS,
-    Switch("n", help="update the model without uniform segmentation"),
-    OUTPUT_NAME,
-    UPDATE_FLAGS,
-    MIN_VARIANCE,
-)
+__all__ = ["hinit", "run_hinit"]
 
 
 def run_hinit(argv, out=None) -> int:
-    run = start_prototype_run("HInit", argv, SWITCHES, out, default_flags="tmvw")
-    args, sess, flags, out_dir, proto, files = run
-    ms = files.model_set
-    if "n" in args or "v" not in flags:
-        files.check_covariances("HInit")
-    name = list(ms.hmms)[-1]
-    label = args.get("l")
-    hmm = ms.hmms[name]
-    max_iter = args.get("i", 20)
-    epsilon = args.get("e", 1e-4)
-    min_seg = args.get("m", 3)
-    floor = ms.var_floor(1)
-    if floor is None:
-        floor = args.get("v", DEFAULT_MIN_VAR)
-    if sess.trace:
-        model_summary(sess, "Initialising ", proto, hmm, ms, label,
-                      [f" maxIter  :  {max_iter}", f" epsilon  :  {epsilon:f}",
-                       f" minSeg   :  {min_seg}",
-                       f" Updating :  {flag_words(flags, 'hinit')}"])
-    segs = load_segments(args, hmm, label, "HInit")
-    if sess.trace:
-        sess.say(f"{len(segs)} Observation Sequences Loaded")
-        sess.say("Starting Estimation Process")
-    result = run_hinit_core(ms, name, segs, var_floor=floor, max_iter=max_iter,
-                            epsilon=epsilon, flags=flags, min_segments=min_seg,
-                            uniform="n" not in args,
-                            echo=sess.say if sess.trace else None, label=label)
-    say_regularised(sess, result.regularised)
-    run.save_renamed(name)
-    sess.finish()
-    return 0
+    """Run HInit with HTK's command line `argv` (without the tool name)."""
+    return run(HInitOptions.from_argv(argv), out)
 
 
 @htk_command("hinit", "HInit", __doc__)

@@ -9,15 +9,21 @@ prototype).  Every emitting state of the prototype gets the covariance
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from gaitkit.errors import GaitkitError
 from gaitkit.fileio import atomic_write
+from gaitkit.htk.args import flag, switch
+from gaitkit.htk.session import data_files, frames_of
+from gaitkit.train.driver import PrototypeOptions, start_prototype_run
+from gaitkit.train.segments import extract_segments
 from gaitkit.train.update import invert_covariance
 
-__all__ = ["GlobalStats", "global_stats", "flat_start", "write_var_floor"]
+__all__ = ["GlobalStats", "global_stats", "flat_start", "write_var_floor", "HCompVOptions",
+           "run"]
 
 
 @dataclass
@@ -96,3 +102,89 @@ def write_var_floor(path, floor, name="varFloor1") -> None:
     with atomic_write(path, "w") as f:
         f.write(f"~v {name}\n<Variance> {floor.size}\n")
         f.write("".join(f" {v:e}" for v in floor) + "\n")
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HCompVOptions(PrototypeOptions):
+    """HCompV's options: ``hcompv [options] hmm dataFiles...``.
+
+    Attributes
+    ----------
+    var_floor_scale : float, optional
+        ``-f f``: also write ``vFloors`` (``~v varFloor1`` = f x the global
+        variances).
+    segment_label : str, optional
+        ``-l s``: only the segments with this label (with ``-I -L -X``).
+    update_means : bool
+        ``-m``: update the means too.
+    output_name : str, optional
+        ``-o s``: the output model's name.
+    """
+    TOOL = "HCompV"
+    USAGE = "hcompv [options] hmm dataFiles..."
+    var_floor_scale: float | None = switch("f", types=(float,), low=0.0,
+                                           help="write variance floors f x variance")
+    segment_label: str | None = switch("l", help="segment label")
+    update_means: bool = flag("m", "update the means")
+    output_name: str | None = switch("o", help="output model name")
+
+
+def run(options: HCompVOptions, out=None) -> int:
+    """Run HCompV: flat start of the prototype, and ``vFloors`` with ``-f``.
+
+    Parameters
+    ----------
+    options : HCompVOptions
+    out : file, optional
+        Where the trace goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    run_ = start_prototype_run(options, out)
+    sess, files = run_.session, run_.files
+    ms = files.model_set
+    label = options.segment_label
+    out_dir = options.out_dir
+    entries = data_files(options.scripts, options.data_files)
+    if not entries:
+        raise GaitkitError("HCompV: no data files (-S or arguments)")
+    source = options.labels() if label is not None else None
+    if sess.trace:
+        sess.say("Calculating Fixed Variance")
+        sess.say(f"  HMM Prototype: {options.model}")
+        sess.say(f"  Segment Label: {label if label else 'None'}")
+        sess.say(f"  Num Streams  : {len(ms.options.stream_widths)}")
+        sess.say(f"  UpdatingMeans: {'Yes' if options.update_means else 'No'}")
+        sess.say(f"  Target Direct: {out_dir if out_dir else os.curdir}")
+
+    def blocks():
+        for entry in entries:
+            frames, samp_period = frames_of(entry)
+            if source is None:
+                yield frames
+            else:
+                yield from extract_segments(frames, source.transcription(entry).labels,
+                                            label, samp_period, 1)
+
+    stats = global_stats(blocks(), ms.options.vec_size)
+    if sess.trace:
+        sess.say(f"{stats.n_frames} speech frames accumulated for stream 1")
+        sess.say("Updating HMM Means and Covariances")
+    ridge = flat_start(ms, stats, update_means=options.update_means)
+    if ridge:
+        sess.say(f" global covariance regularised to stay positive definite when written "
+                 f"(lambda = {ridge:g})")
+    run_.save_renamed(list(ms.hmms)[-1], options.output_name, only=[len(files.paths) - 1])
+    if options.var_floor_scale is not None:
+        floor = options.var_floor_scale * stats.covariance.diagonal()
+        target = os.path.join(out_dir or os.curdir, "vFloors")
+        write_var_floor(target, floor)
+        if sess.trace:
+            sess.say(f"Var floor macros output to file {target}")
+    sess.finish()
+    return 0

@@ -19,17 +19,28 @@ statistics are not accumulated where ``log gamma < -10``; transitions are
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaitkit.errors import ConvergenceError, GaitkitError
+from gaitkit.errors import ConvergenceError, GaitkitError, GaitkitWarning, UsageError
+from gaitkit.fileio import atomic_write
+from gaitkit.htk.args import beam_triple, beam_values, positional, switch
+from gaitkit.htk.hmmlist import read_hmm_list
+from gaitkit.htk.macrofiles import MacroFiles
+from gaitkit.htk.script import read_script
+from gaitkit.htk.session import Session, data_files, frames_of
+from gaitkit.train.driver import TrainOptions, check_covariances, check_out_dir, \
+    update_flags_switch
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
 __all__ = ["PreparedSet", "accumulate_utterance", "collect", "reestimate",
-           "UtteranceResult", "MIN_LOG_FWD", "MIN_LOG_OCC"]
+           "UtteranceResult", "MIN_LOG_FWD", "MIN_LOG_OCC", "HERestOptions", "run",
+           "format_stats"]
 
 #: HERest's MINFORPROB: log beam of the forward pass around alpha*beta/P.
 MIN_LOG_FWD = 10.0
@@ -204,3 +215,221 @@ def reestimate(model_set, acc, *, flags=frozenset("tmv"), min_examples=3, var_fl
     """The M-step of HERest (see :func:`~gaitkit.train.update.update_model_set`)."""
     return update_model_set(model_set, acc, flags=flags, min_examples=min_examples,
                             var_floor=var_floor, renormalise=False, tool=tool)
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HERestOptions(TrainOptions):
+    """HERest's options: ``herest [options] hmmList dataFiles...``.
+
+    With ``parallel=0`` the data files are accumulator files to merge.
+
+    Attributes
+    ----------
+    min_log_fwd : float
+        ``-c``: forward-pass beam and Gaussian-occupancy threshold
+        (statistics where ``log gamma > -f``).
+    min_examples : int
+        ``-m``: a model seen in fewer label instances is copied unchanged.
+    parallel : int, optional
+        ``-p N``: N > 0 saves this shard's accumulators as ``HER<N>.acc``
+        in ``-M`` and stops; 0 merges the accumulator files and updates.
+    stats_file : str, optional
+        ``-s``: write the state occupation statistics.
+    beam : tuple (f, i, l), optional
+        ``-t f [i l]``: the backward beam, widened by i up to l.
+    update_flags : frozenset of str
+        ``-u`` (``tmvw``).
+    min_variance : float, optional
+        ``-v``: minimum variance; also turns variance flooring on.
+    weight_floor : float, optional
+        ``-w`` (accepted; single-Gaussian states have no weights).
+    hmm_list : str
+        The model list file.
+    data_files : tuple of str
+        Data (or accumulator) files after those of the ``-S`` scripts.
+    """
+    TOOL = "HERest"
+    USAGE = "herest [options] hmmList dataFiles..."
+    MIN_POSITIONAL = 1
+    min_log_fwd: float = switch("c", MIN_LOG_FWD, types=(float,), low=0.0, high=1000.0,
+                                help="forward-pass pruning threshold (10)")
+    min_examples: int = switch("m", 3, types=(int,), low=0, high=1000,
+                               help="minimum examples to update a model (3)")
+    parallel: int | None = switch("p", types=(int,), low=0, high=500,
+                                  help="parallel mode: shard number, 0 = merge")
+    stats_file: str | None = switch("s", help="write state occupation statistics")
+    beam: tuple | None = switch("t", types=(float, float, float), min_values=1, low=0.0,
+                                help="pruning f [i l]", convert=beam_triple,
+                                to_text=beam_values)
+    update_flags: frozenset = update_flags_switch("tmvw")
+    min_variance: float | None = switch("v", types=(float,), low=0.0, high=10.0,
+                                        help="minimum variance")
+    weight_floor: float | None = switch("w", types=(float,), low=0.0, high=10000.0,
+                                        help="mixture weight floor")
+    hmm_list: str = positional()
+    data_files: tuple = positional(rest=True)
+
+
+_FLAG_NAMES = (("t", "Transitions"), ("m", "Means"), ("v", "Variances"),
+               ("w", "MixWeights"))
+
+
+def format_stats(model_set, acc) -> str:
+    """HERest's ``-s`` file: index, name, occurrences, each state's occupancy."""
+    lines = []
+    for k, hmm in enumerate(model_set, start=1):
+        st = acc.models[hmm.name]
+        occ = "".join(f" {np.float32(v):10f}" for v in st.occ)
+        lines.append(f"{k:4d} {chr(34) + hmm.name + chr(34):>14s} {st.occurrences:4d} {occ}")
+    return "\n".join(lines) + "\n"
+
+
+def _has_mixtures(ms):
+    return any(len(st.streams[0].mixtures) > 1 for h in ms for st in h.states)
+
+
+def _merged_accumulators(options, sess, ms):
+    """``-p 0``: the sum of the accumulator files, checked against the models."""
+    accs = list(options.data_files)
+    for path in options.scripts:
+        accs += [e.physical for e in read_script(path)]
+    if not accs:
+        raise UsageError("HERest: -p 0 needs accumulator files")
+    acc = None
+    for path in accs:
+        part = Accumulators.load(path)
+        acc = part if acc is None else acc + part
+        if sess.trace:
+            sess.say(f" Loading accumulators from {path}")
+    if list(acc.models) != list(ms.hmms):
+        raise GaitkitError("HERest: the accumulators are of models "
+                           f"{list(acc.models)}, the model list has {list(ms.hmms)}")
+    for name, st in acc.models.items():
+        ref = np.stack([s.gaussian.mean for s in ms.hmms[name].states])
+        if not np.allclose(st.ref_mean, ref, rtol=0, atol=0):
+            raise GaitkitError(f"HERest: accumulators of {name!r} were collected with "
+                               "other models than the -H files given")
+    return acc
+
+
+def _collected(options, sess, ms):
+    """The E-step over the data files (:func:`collect`), with HERest's trace."""
+    entries = data_files(options.scripts, options.data_files)
+    if not entries:
+        raise UsageError("HERest: no data files (-S or arguments)")
+    labels = options.labels()
+
+    def utterances():
+        for entry in entries:
+            frames, _ = frames_of(entry)
+            names = [lab.name for lab in labels.transcription(entry).labels]
+            missing = sorted({n for n in names if n not in ms})
+            if missing:
+                raise GaitkitError(f"HERest: {entry.logical}: label(s) {', '.join(missing)} "
+                                   "have no model")
+            if frames.shape[1] != ms.options.vec_size:
+                raise GaitkitError(f"HERest: {entry.physical} has {frames.shape[1]} dims, "
+                                   f"the models {ms.options.vec_size}")
+            yield entry, frames, names
+
+    def on_utterance(entry, res):
+        if sess.trace:
+            lab_name = os.path.splitext(os.path.basename(entry.logical))[0] + "." + \
+                (options.label_ext or "lab")
+            sess.say(f" Processing Data: {os.path.basename(entry.logical)}; "
+                     f"Label {lab_name}")
+            if res.skipped:
+                sess.say(f" Utterance skipped: no path (beam {options.beam})")
+            else:
+                sess.say(f" Utterance prob per frame = {res.log_prob / res.n_frames:e}")
+        if res.skipped:
+            warnings.warn(f"HERest: {entry.logical}: no path through the labels; "
+                          "file skipped", GaitkitWarning, stacklevel=2)
+
+    return collect(ms, utterances(), beam=options.beam, min_log_fwd=options.min_log_fwd,
+                   min_log_occ=-options.min_log_fwd, on_utterance=on_utterance)
+
+
+def run(options: HERestOptions, out=None) -> int:
+    """Run HERest: embedded re-estimation of the model set (or one ``-p`` shard).
+
+    Parameters
+    ----------
+    options : HERestOptions
+    out : file, optional
+        Where the trace goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    if options.hmm_list is None:
+        raise UsageError(f"HERest: no model list given; usage: {options.USAGE}")
+    sess = Session(options, out)
+    flags = options.update_flags
+    out_dir = check_out_dir(options.out_dir, "HERest")
+    hmm_list = read_hmm_list(options.hmm_list)
+    if not options.macro_files:
+        raise UsageError("HERest: no model files (-H)")
+    files = MacroFiles(options.macro_files, hmm_list)
+    ms = files.model_set
+    check_covariances(files, "HERest")
+    apply_vfloor = sess.get_bool("APPLYVFLOOR", False) or options.min_variance is not None
+    floor = ms.var_floor(1)
+    if floor is None and options.min_variance is not None:
+        floor = np.full(ms.options.vec_size, float(options.min_variance))
+    var_floor = floor if apply_vfloor else None
+    beam = options.beam
+
+    if sess.trace:
+        sess.say("HMM:")
+        upd = "".join(f"{name} " for k, name in _FLAG_NAMES
+                      if k in flags and (k != "w" or _has_mixtures(ms)))
+        sess.say(f"HERest  ML Updating: {upd}")
+        sess.say(" System is PLAIN")
+        sess.say(f"{len(ms.hmms)} Logical/{len(ms.hmms)} Physical Models Loaded, "
+                 f"VecSize={ms.options.vec_size}")
+        sess.say(f"{len(files.paths)} MMF input files")
+        sess.say("")
+        if beam is None:
+            sess.say("Pruning-Off")
+        else:
+            sess.say(f"Pruning-On[{beam[0]:.1f} {beam[1]:.1f} {beam[2]:.1f}]")
+        sess.say("")
+
+    if options.parallel == 0:
+        acc = _merged_accumulators(options, sess, ms)
+    else:
+        acc = _collected(options, sess, ms)
+        if options.parallel is not None:
+            target = os.path.join(out_dir or ".", f"HER{options.parallel}.acc")
+            acc.save(target)
+            if sess.trace:
+                sess.say(f"Saving accumulators to {target}")
+            sess.finish()
+            return 0
+
+    report = reestimate(ms, acc, flags=flags, min_examples=options.min_examples,
+                        var_floor=var_floor)
+    index = {name: k for k, name in enumerate(ms.hmms, start=1)}
+    for name, n in report.copied:
+        warnings.warn(f"HERest: UpdateModels: {name}[{index[name]}] copied: only {n} egs",
+                      GaitkitWarning, stacklevel=2)
+    if report.floored_elements and sess.trace:
+        sess.say(f"Total {report.floored_elements} floored variance elements in "
+                 f"{report.floored_mixes} different mixes")
+    if options.stats_file is not None:
+        with atomic_write(options.stats_file, "w") as f:
+            f.write(format_stats(ms, acc))
+    if sess.trace:
+        sess.say(f"Saving hmm's to dir {out_dir if out_dir else 'Current'}")
+    files.save(out_dir, binary=options.binary)
+    if sess.trace:
+        avg = acc.log_prob / acc.n_frames if acc.n_frames else -math.inf
+        sess.say(f"Reestimation complete - average log prob per frame = {avg:e}")
+        sess.say(f"     - total frames seen          = {float(acc.n_frames):e}")
+    sess.finish()
+    return 0

@@ -27,13 +27,16 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
+from gaitkit.htk.args import flag, switch
+from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
+    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.covariance import invert_covariance, regularised_message
 from gaitkit.train.update import update_model_set
 
 __all__ = ["HInitResult", "uniform_states", "uniform_segmentation", "hinit",
-           "DEFAULT_MIN_VAR"]
+           "DEFAULT_MIN_VAR", "HInitOptions", "run"]
 
 #: HInit's default minimum variance (``-v``) when no varFloor1 is loaded.
 DEFAULT_MIN_VAR = 1e-2
@@ -246,3 +249,90 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     result.iterations = it
     say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
     return result
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HInitOptions(PrototypeOptions):
+    """HInit's options: ``hinit [options] hmm dataFiles...``.
+
+    Attributes
+    ----------
+    epsilon : float
+        ``-e``: convergence threshold of the average log probability.
+    max_iter : int
+        ``-i``: maximum iterations.
+    segment_label : str, optional
+        ``-l``: the label whose segments are used (None: whole files).
+    min_segments : int
+        ``-m``: minimum number of segments.
+    uniform : bool
+        False with ``-n``: update the loaded model without uniform
+        segmentation.
+    output_name : str, optional
+        ``-o``: the output model's name.
+    update_flags : frozenset of str
+        ``-u``: what to update (``tmvw``).
+    min_variance : float
+        ``-v``: the variance floor without a ``~v varFloor1`` macro.
+    """
+    TOOL = "HInit"
+    USAGE = "hinit [options] hmm dataFiles..."
+    epsilon: float = switch("e", 1e-4, types=(float,), low=0.0, help="convergence epsilon")
+    max_iter: int = switch("i", 20, types=(int,), low=0, help="maximum iterations")
+    segment_label: str | None = switch("l", help="segment label")
+    min_segments: int = switch("m", 3, types=(int,), low=1, help="minimum number of segments")
+    uniform: bool = switch("n", True, types=(),
+                           help="update the model without uniform segmentation",
+                           convert=lambda value, tool: not value)
+    output_name: str | None = switch("o", help="output model name")
+    update_flags: frozenset = update_flags_switch("tmvw")
+    min_variance: float = switch("v", DEFAULT_MIN_VAR, types=(float,), low=0.0,
+                                 help="minimum variance")
+
+
+def run(options: HInitOptions, out=None) -> int:
+    """Run HInit on one model: its segments, Viterbi training, the model saved.
+
+    Parameters
+    ----------
+    options : HInitOptions
+    out : file, optional
+        Where the trace goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    run_ = start_prototype_run(options, out)
+    sess, files = run_.session, run_.files
+    flags = options.update_flags
+    ms = files.model_set
+    if not options.uniform or "v" not in flags:
+        check_covariances(files, "HInit")
+    name = list(ms.hmms)[-1]
+    label = options.segment_label
+    hmm = ms.hmms[name]
+    floor = ms.var_floor(1)
+    if floor is None:
+        floor = options.min_variance
+    if sess.trace:
+        model_summary(sess, "Initialising ", options.model, hmm, ms, label,
+                      [f" maxIter  :  {options.max_iter}",
+                       f" epsilon  :  {options.epsilon:f}",
+                       f" minSeg   :  {options.min_segments}",
+                       f" Updating :  {flag_words(flags, 'hinit')}"])
+    segs = load_segments(options, options.data_files, hmm, label, "HInit")
+    if sess.trace:
+        sess.say(f"{len(segs)} Observation Sequences Loaded")
+        sess.say("Starting Estimation Process")
+    result = hinit(ms, name, segs, var_floor=floor, max_iter=options.max_iter,
+                   epsilon=options.epsilon, flags=flags, min_segments=options.min_segments,
+                   uniform=options.uniform, echo=sess.say if sess.trace else None,
+                   label=label)
+    say_regularised(sess, result.regularised)
+    run_.save_renamed(name, options.output_name)
+    sess.finish()
+    return 0

@@ -16,12 +16,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError
-from gaitkit.hmm import ModelSet
+from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
+from gaitkit.htk.args import switch
+from gaitkit.htk.mmf import write_mmf
+from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
+    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
-__all__ = ["HRestResult", "hrest", "state_durations", "MIN_LOG_OCC"]
+__all__ = ["HRestResult", "hrest", "state_durations", "MIN_LOG_OCC", "duration_model_set",
+           "HRestOptions", "run"]
 
 #: HTK's MINEARG: the smallest exponent HRest still exponentiates.
 MIN_LOG_OCC = -708.3
@@ -185,3 +190,105 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     result.iterations = it
     say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
     return result
+
+
+# ---------------------------------------------------------------- the tool
+
+def duration_model_set(name, durations):
+    """HTS's duration model of one HMM: one emitting state, E one-dim streams.
+
+    Parameters
+    ----------
+    name : str
+    durations : ndarray, shape (E, 2)
+        Each emitting state's duration mean and variance, in frames.
+    """
+    e = durations.shape[0]
+    streams = [Stream([Mixture(1.0, Gaussian.diagonal([m], [v]))]) for m, v in durations]
+    tm = np.zeros((3, 3))
+    tm[0, 1] = 1.0
+    tm[1, 2] = 1.0
+    hmm = HMM(name, [State(streams)], tm)
+    opts = Options(vec_size=e, stream_widths=(1,) * e, parm_kind="USER", cov_kind="DIAGC",
+                   msd_info=(0,) * e)
+    return ModelSet(opts, {name: hmm}, {})
+
+
+@dataclass(frozen=True, kw_only=True)
+class HRestOptions(PrototypeOptions):
+    """HRest's options: ``hrest [options] hmm dataFiles...``.
+
+    Attributes
+    ----------
+    epsilon : float
+        ``-e``: convergence threshold of the average log probability.
+    duration_file : str, optional
+        ``-g`` (HTS): write a state-duration model there.
+    max_iter : int
+        ``-i``: maximum iterations.
+    segment_label : str, optional
+        ``-l``: the label whose segments are used.
+    min_segments : int
+        ``-m``: minimum number of segments.
+    update_flags : frozenset of str
+        ``-u``: what to update (``tmv``).
+    min_variance : float, optional
+        ``-v``: the variance floor without a ``~v varFloor1`` macro (None: 0).
+    """
+    TOOL = "HRest"
+    USAGE = "hrest [options] hmm dataFiles..."
+    epsilon: float = switch("e", 1e-4, types=(float,), low=0.0, help="convergence epsilon")
+    duration_file: str | None = switch("g", help="write a state-duration model (HTS)")
+    max_iter: int = switch("i", 20, types=(int,), low=1, help="maximum iterations")
+    segment_label: str | None = switch("l", help="segment label")
+    min_segments: int = switch("m", 3, types=(int,), low=1, help="minimum number of segments")
+    update_flags: frozenset = update_flags_switch("tmv")
+    min_variance: float | None = switch("v", types=(float,), low=0.0, help="minimum variance")
+
+
+def run(options: HRestOptions, out=None) -> int:
+    """Run HRest on one model: its segments, Baum-Welch, the model saved.
+
+    Parameters
+    ----------
+    options : HRestOptions
+    out : file, optional
+        Where the trace goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    run_ = start_prototype_run(options, out)
+    sess, files = run_.session, run_.files
+    flags = options.update_flags
+    ms = files.model_set
+    check_covariances(files, "HRest")
+    name = list(ms.hmms)[-1]
+    hmm = ms.hmms[name]
+    label = options.segment_label
+    floor = ms.var_floor(1)
+    if floor is None and options.min_variance is not None:
+        floor = options.min_variance
+    if sess.trace:
+        model_summary(sess, "Reestimating", options.model, hmm, ms, label,
+                      [f" MaxIter  :  {options.max_iter}",
+                       f" Epsilon  :  {options.epsilon:f}",
+                       f" Updating :  {flag_words(flags, 'hrest')}"])
+    segs = load_segments(options, options.data_files, hmm, label, "HRest")
+    if sess.trace and segs:
+        lens = [s.shape[0] for s in segs]
+        sess.say(f"{len(segs)} Examples loaded, Max length = {max(lens)}, "
+                 f"Min length = {min(lens)}")
+    result = hrest(ms, name, segs, var_floor=floor, max_iter=options.max_iter,
+                   epsilon=options.epsilon, flags=flags, min_segments=options.min_segments,
+                   echo=sess.say if sess.trace else None, label=label)
+    say_regularised(sess, result.regularised)
+    files.save(options.out_dir, binary=options.binary)
+    if options.duration_file is not None:
+        write_mmf(options.duration_file,
+                  duration_model_set(name, state_durations(hmm, segs)),
+                  binary=options.binary)
+    sess.finish()
+    return 0
