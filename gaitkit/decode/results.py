@@ -12,14 +12,20 @@ HResults does.
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import GaitkitError, HTKFormatError
+from gaitkit.htk.args import ToolOptions, flag, positional, switch
+from gaitkit.htk.config import read_config
+from gaitkit.htk.hmmlist import read_hmm_list
+from gaitkit.htk.label import find_labels, label_file_name, read_lab, read_mlf
 
-__all__ = ["Counts", "dp_align", "Scorer", "PENALTIES", "NIST_PENALTIES"]
+__all__ = ["Counts", "dp_align", "Scorer", "PENALTIES", "NIST_PENALTIES", "HResultsOptions",
+           "run"]
 
 #: (substitution, deletion, insertion) penalties of HResults.
 PENALTIES = (10, 7, 7)
@@ -381,3 +387,126 @@ class Scorer:
                 line += "%4d" % self.con_ins[j]
         out.append(line)
         return out
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HResultsOptions(ToolOptions):
+    """HResults' options: ``hresults [options] labelList recFiles...``.
+
+    Each recognised file (an MLF's entries, or a label file) is matched with
+    its reference through ``-I`` / ``-L`` / ``-X`` (HTK's lookup of the rec
+    file name with the extension replaced).
+
+    Attributes
+    ----------
+    mlfs : tuple of str
+        ``-I``: reference MLFs.
+    label_dir, label_ext : str, optional
+        ``-L``, ``-X`` (None: ``lab``).
+    equivalences : tuple of (str, str)
+        ``-e s t`` pairs: label t counts as s.
+    ignore_case, full, nist, confusion, transcriptions : bool
+        ``-c``, ``-f`` (per-file results), ``-n`` (NIST alignment), ``-p``
+        (confusion matrix), ``-t`` (aligned transcriptions of files with
+        errors).
+    null_class : str
+        ``-z``.
+    phrase_name, unit_name : str
+        ``-a``, ``-b``: the names printed for sentences and words.
+    label_list : str
+    rec_files : tuple of str
+    """
+    TOOL = "HResults"
+    USAGE = "gaitkit hresults [options] labelList recFiles..."
+    MIN_POSITIONAL = 2
+    mlfs: tuple = switch("I", (), repeat=True, help="load a reference master label file")
+    label_dir: str | None = switch("L", help="reference label directory")
+    label_ext: str | None = switch("X", help="reference label file extension (lab)")
+    equivalences: tuple = switch("e", (), types=(str, str), repeat=True,
+                                 help="label t is equivalent to s")
+    ignore_case: bool = flag("c", "ignore case differences")
+    full: bool = flag("f", "enable full (per-file) results")
+    nist: bool = flag("n", "use NIST alignment")
+    confusion: bool = flag("p", "output the confusion matrix")
+    transcriptions: bool = flag("t", "output time-aligned transcriptions")
+    null_class: str = switch("z", "???", help="null class name")
+    phrase_name: str = switch("a", "SENT", help="sentence-level label (SENT)")
+    unit_name: str = switch("b", "WORD", help="unit-level label (WORD)")
+    label_list: str = positional()
+    rec_files: tuple = positional(rest=True)
+
+
+def _is_mlf(path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(7) == b"#!MLF!#"
+    except OSError as exc:
+        raise GaitkitError(f"cannot open {path}: {exc.strerror}") from None
+
+
+def run(options: HResultsOptions, out=None) -> int:
+    """Run HResults: score every recognised file and print the statistics.
+
+    Parameters
+    ----------
+    options : HResultsOptions
+    out : file, optional
+        Where the report goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    out = out or sys.stdout
+    try:
+        _run(options, out)
+    except OSError as exc:
+        # a file that cannot be opened is bad input, named like any other
+        raise HTKFormatError(f"cannot open: {exc.strerror}", exc.filename) from None
+    out.flush()
+    return 0
+
+
+def _run(options, out):
+    config = read_config(list(options.configs), tool="HRESULTS")
+    if options.echo_command:
+        out.write(options.echo_line() + "\n")
+    if options.show_config:
+        out.write(config.format())
+    labels = read_hmm_list(options.label_list)
+    equiv = {t: s for s, t in options.equivalences}
+    scorer = Scorer(labels, null_class=options.null_class, equivalences=equiv,
+                    ignore_case=options.ignore_case, nist=options.nist,
+                    confusion=options.confusion, transcriptions=options.transcriptions,
+                    full=options.full, phrase_name=options.phrase_name,
+                    unit_name=options.unit_name)
+    refs = [read_mlf(p) for p in options.mlfs]
+    label_dir, label_ext = options.label_dir, options.label_ext or "lab"
+    ref_id = (options.mlfs[0] if options.mlfs else None) or label_dir or ""
+
+    def score(rec_name, rec_trans):
+        ref = find_labels(rec_name, mlfs=refs, label_dir=label_dir, label_ext=label_ext)
+        scorer.add(rec_name, [lab.name for lab in ref.labels],
+                   [lab.name for lab in rec_trans.labels],
+                   lab_name=label_file_name(rec_name, label_dir=label_dir,
+                                            label_ext=label_ext))
+
+    count = 0
+    for path in options.rec_files:
+        if _is_mlf(path):
+            for name, trans in read_mlf(path).immediate().items():
+                score(name, trans)
+                count += 1
+        else:
+            score(path, read_lab(path))
+            count += 1
+    if count == 0:
+        out.write("No transcriptions found\n")
+    else:
+        out.write(scorer.report(ref_id, list(options.rec_files)))
+    if options.show_config:
+        config.mark_all_seen()
+        out.write(config.format())
