@@ -9,7 +9,8 @@ from __future__ import annotations
 import click
 
 from gaitkit import __version__
-from gaitkit.cli.htkargs import Switch, htk_command, parse
+from gaitkit.cli.htkargs import htk_command
+from gaitkit.htk.args import Switch, parse
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.htk import param as P
 from gaitkit.htk.config import param_config, read_config

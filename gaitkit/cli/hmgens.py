@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import sys
 
-from gaitkit.cli.htkargs import Switch, htk_command, parse
+from gaitkit.cli.htkargs import htk_command
+from gaitkit.htk.args import Switch, parse
 from gaitkit.errors import UsageError
 
 __all__ = ["hmgens", "run"]

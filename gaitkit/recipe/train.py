@@ -113,7 +113,7 @@ class Backend:
 
 def _run_hhed_inprocess(argv, out):
     from gaitkit.cli.hhed import SWITCHES
-    from gaitkit.cli.htkargs import parse
+    from gaitkit.htk.args import parse
     from gaitkit.htk.hhed import run_hhed
 
     args = parse("HHEd", argv, SWITCHES, min_positional=2, max_positional=2)
