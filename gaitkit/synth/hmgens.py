@@ -33,19 +33,26 @@ from __future__ import annotations
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gaitkit.errors import GaitkitError, HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
+from gaitkit.htk.args import ToolOptions, flag, positional, switch
+from gaitkit.htk.config import read_config
+from gaitkit.htk.hmmlist import read_hmm_list
+from gaitkit.htk.label import find_labels, read_mlf
+from gaitkit.htk.mmf import read_mmf
+from gaitkit.htk.script import read_script
 from gaitkit.synth.mlpg import MLPGSystem
 from gaitkit.synth.windows import read_window
 
 __all__ = ["PdfStream", "ModelSegment", "Generation", "pdf_streams_from_config",
            "durations_from_alignment", "durations_from_models", "durations_from_transitions",
            "best_state_path", "generate", "write_parameters", "write_pdfs", "write_durations",
-           "DEFAULT_FRAME_PERIOD"]
+           "DEFAULT_FRAME_PERIOD", "HMGenSOptions", "run"]
 
 #: HMGenS's default ``-f``: 50000 x 100 ns = 5 ms (quirk 12).
 DEFAULT_FRAME_PERIOD = 50000
@@ -648,3 +655,192 @@ def generate_files(model_set, utterances, pdf_streams, *, out_dir=None, duration
         total_lp += gen.log_prob
         total_t += T
     return total_lp, total_t
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HMGenSOptions(ToolOptions):
+    """HMGenS's options: ``hmgens [options] hmmList [dmList] labFiles...``.
+
+    ``-S`` scripts list label files.  With neither ``-s`` nor ``-N`` (a
+    gaitkit extension) the state durations are the expected durations of
+    the transition matrices and the positional arguments are ``hmmList
+    labFiles...``.
+
+    Attributes
+    ----------
+    state_align : bool
+        ``-s``: durations from a state-level alignment (then no dmList).
+    gen_type : int
+        ``-c``: generation type; gaitkit does 0 only (Cholesky, state and
+        mixture sequences given).
+    frame_period : float, 100 ns
+        ``-f``.
+    macro_files, duration_files : tuple of str
+        ``-H`` model files, ``-N`` duration model files.
+    mlfs, label_dir, label_ext
+        ``-I``, ``-L``, ``-X`` (None: ``lab``).
+    out_dir : str, optional
+        ``-M``: where the generated files go.
+    binary : bool
+        ``-B``: binary output.
+    pdf_output : bool
+        ``-p``: also write the pdf sequences.
+    hmm_list : str
+    duration_list : str, optional
+        The duration models' list (with ``-N``, without ``-s``).
+    label_files : tuple of str
+        After those of the ``-S`` scripts.
+    """
+    TOOL = "HMGenS"
+    USAGE = "gaitkit hmgens [options] hmmList [dmList] labFiles..."
+    MIN_POSITIONAL = 1
+    state_align: bool = flag("s", "use the state alignment for durations")
+    gen_type: int = switch("c", 0, types=(int,), low=0, high=2,
+                           help="parameter generation type (0 only)")
+    frame_period: float = switch("f", float(DEFAULT_FRAME_PERIOD), types=(float,), low=0.0,
+                                 high=10000000.0, help="frame shift in 100 ns (50000)")
+    macro_files: tuple = switch("H", (), repeat=True, help="load an HMM macro file")
+    duration_files: tuple = switch("N", (), repeat=True,
+                                   help="load a duration model macro file")
+    mlfs: tuple = switch("I", (), repeat=True, help="load a master label file")
+    label_dir: str | None = switch("L", help="label file directory")
+    label_ext: str | None = switch("X", help="label file extension (lab)")
+    out_dir: str | None = switch("M", help="directory for the generated files")
+    binary: bool = flag("B", "write the generated parameters in binary")
+    pdf_output: bool = flag("p", "also write the pdf sequences")
+    hmm_list: str = positional()
+    duration_list: str | None = positional()
+    label_files: tuple = positional(rest=True)
+
+    @classmethod
+    def _positionals(cls, pos, switches):
+        kwargs = {"hmm_list": pos.pop(0)}
+        if switches.get("duration_files") and not switches.get("state_align"):
+            if not pos:
+                raise UsageError(f"HMGenS: -N needs a duration model list; usage: {cls.USAGE}")
+            kwargs["duration_list"] = pos.pop(0)
+        kwargs["label_files"] = tuple(pos)
+        return kwargs
+
+
+def _model_set_kind(model_set):
+    shared = any(model_set.macros.get(k) for k in ("s", "m", "u", "t", "w", "d", "i"))
+    return "SHARED" if shared else "PLAIN"
+
+
+def run(options: HMGenSOptions, out=None) -> int:
+    """Run HMGenS: generate the parameters of every label file.
+
+    Parameters
+    ----------
+    options : HMGenSOptions
+    out : file, optional
+        The trace (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    out = out or sys.stdout
+
+    def say(line=""):
+        out.write(line + "\n")
+        out.flush()
+
+    config = read_config(list(options.configs), tool="HMGENS") if options.configs else None
+    if options.echo_command:
+        say(options.echo_line())
+    if options.show_config:
+        out.write(config.format() if config is not None
+                  else "\nNo HTK Configuration Parameters Set\n\n")
+    trace = options.trace
+    if config is not None:
+        trace = trace or config.get_int("TRACE", 0)
+    cfg_bool = (lambda k, d: d if config is None else config.get_bool(k, d))
+    binary = options.binary or cfg_bool("SAVEBINARY", False)
+    pdf_output = options.pdf_output or cfg_bool("OUTPDF", False)
+    state_align = options.state_align or cfg_bool("STATEALIGN", False)
+    if options.gen_type != 0:
+        raise UsageError(f"HMGenS: -c {options.gen_type} (EM-based generation) is not "
+                         "supported; gaitkit's HMGenS does -c 0 (state and mixture sequences "
+                         "given)")
+    frame_period = int(options.frame_period)
+    if frame_period <= 0:
+        raise UsageError("HMGenS: -f needs a positive frame period")
+    if not options.macro_files:
+        raise UsageError("HMGenS: no model file given (-H)")
+    if options.hmm_list is None:
+        raise UsageError(f"HMGenS: no HMM list given; usage: {options.USAGE}")
+
+    hmm_names = read_hmm_list(options.hmm_list)
+    labels = list(options.label_files)
+    if state_align:
+        durations, dm_list = "alignment", None
+        if options.duration_list is not None and not options.state_align:
+            # STATEALIGN set by the configuration: what looked like the
+            # duration list (after -N) is the first label file
+            labels.insert(0, options.duration_list)
+    elif options.duration_files:
+        if options.duration_list is None:
+            raise UsageError(f"HMGenS: -N needs a duration model list; usage: "
+                             f"{options.USAGE}")
+        durations, dm_list = "models", read_hmm_list(options.duration_list)
+    else:
+        durations, dm_list = "transitions", None
+    for script in options.scripts:
+        labels.extend(e.logical for e in read_script(script))
+    if not labels:
+        raise UsageError(f"HMGenS: no label files given; usage: {options.USAGE}")
+
+    model_set = read_mmf(list(options.macro_files), hmm_list=hmm_names)
+    duration_set = (read_mmf(list(options.duration_files), hmm_list=dm_list)
+                    if durations == "models" else None)
+    pdf_streams = pdf_streams_from_config(config, model_set.options.stream_widths)
+    if trace & 1:
+        say("HGen  ML Generating: Transitions Durations Spaces Mixtures Parameters    ")
+        say()
+        n_phys = len({id(h) for h in model_set})
+        say(f"HMMSet is {_model_set_kind(model_set)}")
+        say(f"{len(hmm_names)} Logical/{n_phys} Physical Models Loaded, "
+            f"VecSize={model_set.options.vec_size}")
+        say(f"{len(options.macro_files)} MMF input files")
+        if duration_set is not None:
+            say(f"DurationModelSet is {_model_set_kind(duration_set)}")
+            say(f"{len(dm_list)} Logical/{len({id(h) for h in duration_set})} Physical Models "
+                f"Loaded, VecSize={duration_set.options.vec_size}")
+            say(f"{len(options.duration_files)} MMF input files")
+        elif durations == "transitions":
+            say("State durations from the transition matrices (no -s, no -N)")
+        widths = model_set.options.stream_widths
+        for p, ps in enumerate(pdf_streams):
+            say(f"PdfStream [{p + 1}]:")
+            say(f"  #streams: {len(ps.streams)} (vSize={sum(widths[s] for s in ps.streams)})")
+            say(f"  #order:   {ps.order}")
+            say(f"  file ext: {ps.ext}")
+            for d, f in enumerate(ps.window_files):
+                say(f"  {d + 1}-th window: {f}")
+        say()
+
+    mlfs = [read_mlf(p) for p in options.mlfs]
+    label_ext = options.label_ext or "lab"
+
+    def utterances():
+        for name in labels:
+            trans = find_labels(name, mlfs=mlfs, label_dir=options.label_dir,
+                                label_ext=label_ext)
+            yield name, trans.labels
+
+    total_lp, total_t = generate_files(
+        model_set, utterances(), pdf_streams, out_dir=options.out_dir, durations=durations,
+        duration_set=duration_set, frame_period=frame_period, binary=binary,
+        pdf_output=pdf_output, log=say if trace & 1 else None,
+        log_durations=say if trace & 2 else None)
+    if trace & 1:
+        say(f"Generation complete - average log prob per frame = {total_lp / total_t:e} "
+            f"({total_t} frames)")
+    if options.show_config and config is not None:
+        out.write(config.format())
+    return 0

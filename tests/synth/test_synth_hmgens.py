@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gaitkit.cli.hmgens import hmgens, run
+from gaitkit.cli.hmgens import hmgens, run_hmgens as run
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.htk.config import read_config
 from gaitkit.htk.label import Label, find_labels, read_mlf
