@@ -1,20 +1,10 @@
-"""``gaitkit hhed``: HHEd's command line over :mod:`gaitkit.htk.hhed`."""
+"""``gaitkit hhed``: HHEd's command line over :func:`gaitkit.htk.hhed.run`."""
 from __future__ import annotations
 
-import click
-
 from gaitkit.cli.htkargs import htk_command
-from gaitkit.htk.args import Switch, parse
-from gaitkit.errors import UsageError
+from gaitkit.htk.hhed import HHEdOptions, run
 
-__all__ = ["hhed", "SWITCHES"]
-
-SWITCHES = (
-    Switch("B", help="save the models in binary"),
-    Switch("H", (str,), repeat=True, help="load this MMF (several allowed)"),
-    Switch("M", (str,), help="save each MMF into this folder"),
-    Switch("w", (str,), help="save the whole model set into this one MMF"),
-)
+__all__ = ["hhed", "run_hhed"]
 
 _DOC = """HHEd: load MMFs, apply an edit script, save the model set.
 
@@ -32,31 +22,11 @@ HHEd does.  Edit commands: MU (mixture splitting, e.g.
 """
 
 
-def _config(paths):
-    from gaitkit.htk.config import Config, read_config
-    return read_config(paths, tool="HHED") if paths else Config(tool="HHED")
+def run_hhed(argv, out=None) -> int:
+    """Run HHEd with HTK's command line `argv` (without the tool name)."""
+    return run(HHEdOptions.from_argv(argv), out)
 
 
 @htk_command("hhed", "HHEd", _DOC)
 def hhed(argv):
-    from gaitkit.htk.hhed import run_hhed
-
-    args = parse("HHEd", argv, SWITCHES, min_positional=2, max_positional=2,
-                 usage="hhed [options] edCmdFile hmmList")
-    if "S" in args:
-        raise UsageError("HHEd: -S is not used by HHEd")
-    if "V" in args:
-        click.echo("gaitkit HHEd (HTK 3.4.1 / HTS 2.3 compatible model files)")
-        return
-    if "A" in args:
-        click.echo("HHEd " + " ".join(args.argv) + " ")
-    config = _config(args.configs)
-    binary = "B" in args or bool(config.get_bool("SAVEBINARY", False, module="HMODEL"))
-    if "D" in args:
-        click.echo(config.format(), nl=False)
-    edit_script, hmm_list = args.positional
-    log = click.echo if args.trace > 0 else None
-    run_hhed(args.get("H", []), edit_script, hmm_list, out_file=args.get("w"),
-             out_dir=args.get("M"), binary=binary, log=log)
-    if "D" in args:
-        click.echo(config.format(), nl=False)
+    run_hhed(argv)

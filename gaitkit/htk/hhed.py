@@ -22,19 +22,22 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.hmm.model import Gaussian, Mixture
+from gaitkit.htk.args import ToolOptions, flag, positional, switch
+from gaitkit.htk.config import Config, read_config
 from gaitkit.htk.hhed_items import parse_item_list
 from gaitkit.htk.mmf import LoadResult, load_mmfs
 from gaitkit.htk.mmf_write import format_mmf
 from gaitkit.fileio import atomic_write
 
 __all__ = ["EditCommand", "read_edit_script", "apply_edits", "mix_up", "save_model_set",
-           "run_hhed", "HHED_COMMANDS"]
+           "run_hhed", "HHED_COMMANDS", "HHEdOptions", "run"]
 
 _MINMIX = 1.0e-5
 _PERTURB_DEPTH = float(np.float32(0.2))
@@ -358,3 +361,77 @@ def run_hhed(mmf_paths, edit_script, hmm_list, *, out_file=None, out_dir=None, b
     if log is not None:
         log("Edit Complete")
     return loaded
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HHEdOptions(ToolOptions):
+    """HHEd's options: ``hhed [options] edCmdFile hmmList``.
+
+    Attributes
+    ----------
+    binary : bool
+        ``-B`` (or ``SAVEBINARY`` in the configuration): save in binary.
+    macro_files : tuple of str
+        ``-H`` MMFs, in order.
+    out_dir : str, optional
+        ``-M``: save each MMF into this folder.
+    out_file : str, optional
+        ``-w``: save the whole model set into this one MMF.
+    edit_script, hmm_list : str
+    """
+    TOOL = "HHEd"
+    USAGE = "hhed [options] edCmdFile hmmList"
+    MIN_POSITIONAL = 2
+    MAX_POSITIONAL = 2
+    binary: bool = flag("B", "save the models in binary")
+    macro_files: tuple = switch("H", (), repeat=True, help="load this MMF (several allowed)")
+    out_dir: str | None = switch("M", help="save each MMF into this folder")
+    out_file: str | None = switch("w", help="save the whole model set into this one MMF")
+    edit_script: str = positional()
+    hmm_list: str = positional()
+
+
+def run(options: HHEdOptions, out=None) -> int:
+    """Run HHEd: load the MMFs, apply the edit script, save.
+
+    Parameters
+    ----------
+    options : HHEdOptions
+    out : file, optional
+        The trace (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    out = out or sys.stdout
+
+    def say(line=""):
+        out.write(line + "\n")
+        out.flush()
+
+    if options.scripts:
+        raise UsageError("HHEd: -S is not used by HHEd")
+    if options.version:
+        say("gaitkit HHEd (HTK 3.4.1 / HTS 2.3 compatible model files)")
+        return 0
+    if options.edit_script is None or options.hmm_list is None:
+        raise UsageError(f"HHEd: an edit script and an HMM list are needed; usage: "
+                         f"{options.USAGE}")
+    if options.echo_command:
+        say(options.echo_line())
+    config = (read_config(list(options.configs), tool="HHED") if options.configs
+              else Config(tool="HHED"))
+    binary = options.binary or bool(config.get_bool("SAVEBINARY", False, module="HMODEL"))
+    if options.show_config:
+        out.write(config.format())
+    run_hhed(list(options.macro_files), options.edit_script, options.hmm_list,
+             out_file=options.out_file, out_dir=options.out_dir, binary=binary,
+             log=say if options.trace > 0 else None)
+    if options.show_config:
+        out.write(config.format())
+    out.flush()
+    return 0
