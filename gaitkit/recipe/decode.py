@@ -77,7 +77,7 @@ def _htk_offline(model_dir, corpus_dir, manifest, files, work):
     os.makedirs(work, exist_ok=True)
     lists = manifest["lists"]
     wdnet = os.path.join(work, "wdnet")
-    backend.run("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
+    backend.run_command("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
                            wdnet], os.path.join(work, "hparse.log"))
     scp = os.path.join(work, "decode.scp")
     from gaitkit.fileio import atomic_write
@@ -85,7 +85,7 @@ def _htk_offline(model_dir, corpus_dir, manifest, files, work):
         fh.write("".join(os.path.abspath(os.path.join(corpus_dir, f["param"])) + "\n"
                          for f in files))
     out = os.path.join(work, "states.mlf")
-    backend.run("hvite", ["-A", "-D", "-T", "1", "-f", "-H", os.path.join(model_dir, "hmmdefs"),
+    backend.run_command("hvite", ["-A", "-D", "-T", "1", "-f", "-H", os.path.join(model_dir, "hmmdefs"),
                           "-S", scp, "-i", out, "-w", wdnet,
                           os.path.join(corpus_dir, lists["dict"]),
                           os.path.join(model_dir, "models.list")],

@@ -77,7 +77,7 @@ def _htk_hmgens(model_dir, segments, n_static, windows, samp, name, work):
             frame += dur
     mlf = os.path.join(work, "states.mlf")
     write_mlf(mlf, {f"*/{name}.rec": Transcription.from_labels(labels)})
-    backend.run("hmgens", ["-A", "-D", "-T", "1", "-C", cfg, "-B", "-s", "-c", "0",
+    backend.run_command("hmgens", ["-A", "-D", "-T", "1", "-C", cfg, "-B", "-s", "-c", "0",
                            "-f", str(samp), "-H", os.path.join(model_dir, "hmmdefs"),
                            "-I", mlf, "-X", "rec", "-M", os.path.join(work, "gen"),
                            os.path.join(model_dir, "models.list"), os.path.join(work, name)],

@@ -1,10 +1,11 @@
 """Recipe step "train": HCompV -> HInit -> HRest -> HHEd -> HERest x N.
 
-The step writes the same command lines an HTK recipe runs (those of the
-reference set's ``commands.sh``) and hands each to a *backend*: gaitkit's
-in-house mirrors (in process) or, with ``backend="htk"``, HTK's own tools
-found on ``PATH`` or in ``$HTK_BIN``.  gaitkit's later steps read the
-resulting MMF either way, so the two can be cross-checked.
+Each stage is a tool mirror's typed options (those of the reference set's
+``commands.sh``) handed to a *backend*: gaitkit's library functions (in
+process, :data:`GAITKIT_TOOLS`) or, with ``backend="htk"``, HTK's own tools
+found on ``PATH`` or in ``$HTK_BIN``, run with the options' command line.
+gaitkit's later steps read the resulting MMF either way, so the two can be
+cross-checked.
 
 The model folder::
 
@@ -29,11 +30,25 @@ import time
 
 import numpy as np
 
+from gaitkit.decode import hvite, results
+from gaitkit.decode.hvite import HViteOptions
+from gaitkit.decode.results import HResultsOptions
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write, read_text_or_none
+from gaitkit.htk import hhed
+from gaitkit.htk.args import beam_triple
+from gaitkit.htk.hhed import HHEdOptions
 from gaitkit.recipe.config import config_digest, load_config
+from gaitkit.synth import hmgens
+from gaitkit.synth.hmgens import HMGenSOptions
+from gaitkit.train import hcompv, herest, hinit, hrest
+from gaitkit.train.hcompv import HCompVOptions
+from gaitkit.train.herest import HERestOptions
+from gaitkit.train.hinit import HInitOptions
+from gaitkit.train.hrest import HRestOptions
 
-__all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES"]
+__all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES",
+           "GAITKIT_TOOLS", "run_htk_command"]
 
 TRAIN_STAGES = ("hcompv", "hinit", "hrest", "hmm0", "herest")
 _HTK_NAMES = {"hcompv": "HCompV", "hinit": "HInit", "hrest": "HRest", "hhed": "HHEd",
@@ -63,8 +78,40 @@ def find_htk_tool(tool: str) -> str:
                      f"or use the gaitkit backend")
 
 
+#: The gaitkit backend: each tool mirror's options type and its library function.
+GAITKIT_TOOLS = {
+    HCompVOptions: hcompv.run,
+    HInitOptions: hinit.run,
+    HRestOptions: hrest.run,
+    HHEdOptions: hhed.run,
+    HERestOptions: herest.run,
+    HViteOptions: hvite.run,
+    HResultsOptions: results.run,
+    HMGenSOptions: hmgens.run,
+}
+
+
+def run_htk_command(tool: str, argv: list, log_path) -> None:
+    """Run HTK's `tool` with the command line `argv`, its output going to `log_path`.
+
+    Raises
+    ------
+    UsageError
+        HTK's tool is not found.
+    GaitkitError
+        The tool failed; the message names the log.
+    """
+    with atomic_write(log_path, "w") as log:
+        proc = subprocess.run([find_htk_tool(tool)] + list(argv), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+        log.write(proc.stdout)
+    if proc.returncode != 0:
+        raise GaitkitError(f"{_HTK_NAMES.get(tool, tool)} failed (exit {proc.returncode}); "
+                           f"see {log_path}")
+
+
 class Backend:
-    """Runs HTK command lines with gaitkit's mirrors or HTK's tools.
+    """Runs HTK tools: gaitkit's library mirrors in process, or HTK's own programs.
 
     Parameters
     ----------
@@ -82,47 +129,41 @@ class Backend:
             for tool in tools:
                 find_htk_tool(tool)
 
-    def run(self, tool: str, argv: list, log_path: str) -> None:
-        """Run `tool` with `argv`, its output going to `log_path`.
+    def run(self, options, log_path) -> None:
+        """Run the tool of `options` (an HTK tool mirror's options), its output going to
+        `log_path`.
+
+        The gaitkit backend calls the tool's library function with `options`;
+        the HTK backend runs HTK's program with ``options.to_argv()``.
 
         Raises
         ------
         GaitkitError
-            The tool failed; the message names the log.
+            The tool failed (HTK backend: the message names the log).
         """
         if self.name == "htk":
-            with atomic_write(log_path, "w") as log:
-                proc = subprocess.run([find_htk_tool(tool)] + argv, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, text=True)
-                log.write(proc.stdout)
-            if proc.returncode != 0:
-                raise GaitkitError(f"{_HTK_NAMES[tool]} failed (exit {proc.returncode}); "
-                                   f"see {log_path}")
+            run_htk_command(options.TOOL.lower(), options.to_argv(), log_path)
             return
+        runner = GAITKIT_TOOLS.get(type(options))
+        if runner is None:
+            raise UsageError(f"gaitkit has no mirror taking {type(options).__name__}")
         out = io.StringIO()
         try:
-            if tool == "hhed":
-                _run_hhed_inprocess(argv, out)
-            else:
-                module = __import__(f"gaitkit.cli.{tool}", fromlist=["run_" + tool])
-                getattr(module, "run_" + tool)(argv, out=out)
+            runner(options, out=out)
         finally:
             with atomic_write(log_path, "w") as log:
                 log.write(out.getvalue())
 
+    def run_command(self, tool: str, argv: list, log_path) -> None:
+        """Run HTK's `tool` with the command line `argv` (HTK backend only).
 
-def _run_hhed_inprocess(argv, out):
-    from gaitkit.cli.hhed import SWITCHES
-    from gaitkit.htk.args import parse
-    from gaitkit.htk.hhed import run_hhed
-
-    args = parse("HHEd", argv, SWITCHES, min_positional=2, max_positional=2)
-    if "A" in args:
-        out.write("HHEd " + " ".join(argv) + " \n")
-    edit_script, hmm_list = args.positional
-    run_hhed(args.get("H", []), edit_script, hmm_list, out_file=args.get("w"),
-             out_dir=args.get("M"), binary="B" in args,
-             log=(lambda s: out.write(s + "\n")) if args.trace else None)
+        For the steps only HTK's tools do (``HParse``; HVite and HMGenS as
+        the decode and synthesise steps' cross-checks).
+        """
+        if self.name != "htk":
+            raise UsageError(f"{_HTK_NAMES.get(tool, tool)} command lines run with the HTK "
+                             "backend only; the gaitkit backend takes the tool's options")
+        run_htk_command(tool, argv, log_path)
 
 
 def write_proto(path, vec_size: int, parm_kind: str, n_emitting: int = 5,
@@ -278,26 +319,28 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     if not os.path.isfile(empty_hed):
         with atomic_write(empty_hed, "w") as f:
             f.write("")
-    common = ["-A", "-D", "-T", "1", "-C", cfg]
+    # every tool echoes its command line and configuration into its log (-A -D -T 1)
+    std = dict(echo_command=True, show_config=True, trace=1)
+    common = dict(std, configs=(cfg,))
     report = {"backend": backend.name, "stages": {}}
     n_iter = int(tc["herest_iterations"])
     total = 3 + 2 * len(labels) + n_iter         # proto, HCompV, HInit+HRest each, HHEd, HERest
     done = [0]
 
-    def stage(name, tool, argv, inputs, outputs, log, before=None):
+    def stage(name, options, inputs, outputs, log, before=None):
         # the backend is part of the key: models of the other backend are
         # not reused (``--backend htk`` on a gaitkit folder cross-checks)
-        key = stages.key(name, [backend.name] + list(argv), inputs)
+        key = stages.key(name, [backend.name] + options.to_argv(), inputs)
         if stages.done(name, key, outputs):
             report["stages"][name] = "skipped"
         else:
             if before:
                 before()
             t0 = time.perf_counter()
-            backend.run(tool, argv, log)
+            backend.run(options, log)
             missing = [o for o in outputs if not os.path.exists(o)]
             if missing:
-                raise GaitkitError(f"{_HTK_NAMES[tool]} did not write {missing[0]}; see {log}")
+                raise GaitkitError(f"{options.TOOL} did not write {missing[0]}; see {log}")
             seconds = time.perf_counter() - t0
             stages.mark(name, key, seconds)
             report["stages"][name] = round(seconds, 3)
@@ -316,8 +359,9 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     done[0] += 1
     # HCompV
     os.makedirs(j("hcompv"), exist_ok=True)
-    stage("hcompv", "hcompv", common + ["-f", repr(float(tc["var_floor"])), "-m", "-S", scp,
-                                        "-M", j("hcompv"), proto],
+    stage("hcompv", HCompVOptions(**common, var_floor_scale=float(tc["var_floor"]),
+                                  update_means=True, scripts=(scp,), out_dir=j("hcompv"),
+                                  model=proto),
           params + [proto, cfg], [j("hcompv", "proto"), j("hcompv", "vFloors")],
           j("hcompv", "hcompv.log"))
     macros = j("hcompv", "macros")
@@ -332,34 +376,35 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     for d in ("hinit", "hrest"):
         os.makedirs(j(d), exist_ok=True)
     for m in labels:
-        stage(f"hinit-{m}", "hinit", common + ["-i", str(tc["hinit_iterations"]),
-                                                "-e", repr(float(tc["epsilon"])), "-S", scp,
-                                                "-I", mlf, "-H", macros, "-l", m, "-o", m,
-                                                "-M", j("hinit"), proto],
+        stage(f"hinit-{m}", HInitOptions(**common, max_iter=int(tc["hinit_iterations"]),
+                                         epsilon=float(tc["epsilon"]), scripts=(scp,),
+                                         mlfs=(mlf,), macro_files=(macros,), segment_label=m,
+                                         output_name=m, out_dir=j("hinit"), model=proto),
               params + [mlf, macros, proto], [j("hinit", m)], j("hinit", m + ".log"))
-        stage(f"hrest-{m}", "hrest", common + ["-i", str(tc["hrest_iterations"]),
-                                                "-e", repr(float(tc["epsilon"])), "-S", scp,
-                                                "-I", mlf, "-H", macros, "-l", m,
-                                                "-M", j("hrest"), j("hinit", m)],
+        stage(f"hrest-{m}", HRestOptions(**common, max_iter=int(tc["hrest_iterations"]),
+                                         epsilon=float(tc["epsilon"]), scripts=(scp,),
+                                         mlfs=(mlf,), macro_files=(macros,), segment_label=m,
+                                         out_dir=j("hrest"), model=j("hinit", m)),
               params + [mlf, macros, j("hinit", m)], [j("hrest", m)], j("hrest", m + ".log"))
     # HHEd merge
     os.makedirs(j("hmm0"), exist_ok=True)
-    stage("hmm0", "hhed", ["-A", "-D", "-T", "1", "-H", macros]
-          + sum((["-H", j("hrest", m)] for m in labels), [])
-          + ["-w", j("hmm0", "hmmdefs"), empty_hed, models_list],
+    stage("hmm0", HHEdOptions(**std, macro_files=(macros, *(j("hrest", m) for m in labels)),
+                              out_file=j("hmm0", "hmmdefs"), edit_script=empty_hed,
+                              hmm_list=models_list),
           [macros] + [j("hrest", m) for m in labels], [j("hmm0", "hmmdefs")],
           j("hmm0", "hhed.log"))
     # HERest iterations
-    prune = [str(v) for v in tc["pruning"]]
+    prune = tuple(float(v) for v in tc["pruning"])
+    beam = beam_triple(prune, "HERest") if prune else None
     for i in range(1, n_iter + 1):
         d = j(f"hmm{i}")
         os.makedirs(d, exist_ok=True)
-        argv = common + (["-t"] + prune if prune else []) + ["-m", str(tc["min_examples"]),
-                                                             "-S", scp, "-I", mlf,
-                                                             "-s", os.path.join(d, "stats"),
-                                                             "-H", j(f"hmm{i - 1}", "hmmdefs"),
-                                                             "-M", d, models_list]
-        stage(f"hmm{i}", "herest", argv, params + [mlf, j(f"hmm{i - 1}", "hmmdefs")],
+        options = HERestOptions(**common, beam=beam, min_examples=int(tc["min_examples"]),
+                                scripts=(scp,), mlfs=(mlf,),
+                                stats_file=os.path.join(d, "stats"),
+                                macro_files=(j(f"hmm{i - 1}", "hmmdefs"),), out_dir=d,
+                                hmm_list=models_list)
+        stage(f"hmm{i}", options, params + [mlf, j(f"hmm{i - 1}", "hmmdefs")],
               [os.path.join(d, "hmmdefs")], os.path.join(d, "herest.log"))
     last = j(f"hmm{n_iter}", "hmmdefs")
     with open(last, "rb") as src, atomic_write(j("hmmdefs"), "wb") as dst:
