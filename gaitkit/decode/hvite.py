@@ -338,7 +338,10 @@ def _run(options, out, err):
         net = decoder.network_for(logical)
         scorer = decoder.scorer(net)
         try:
-            alignment, b = decoder.decode(net, data, scorer)
+            # a value like 1e30 overflows to an infinite distance: that state
+            # cannot output the frame, which the search handles (or _no_path names)
+            with np.errstate(over="ignore"):
+                alignment, b = decoder.decode(net, data, scorer)
         except ConvergenceError as exc:
             raise _no_path(physical, start or 0, data, scorer, net, exc) from None
         if alignment is None:
