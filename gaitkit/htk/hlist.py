@@ -18,15 +18,23 @@ closing ``END`` bar.  HList's conventions kept here:
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
+from gaitkit import __version__
+from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.htk import param as P
+from gaitkit.htk.args import ToolOptions, flag, positional, switch
+from gaitkit.htk.config import param_config, read_config
 from gaitkit.htk.deltas import _blocks
+from gaitkit.htk.hcopy import load_converted
+from gaitkit.htk.script import parse_extended_name, read_script
 
 __all__ = ["HeadInfo", "format_heading", "format_bar", "format_observation",
-           "explain_observation", "stream_widths", "list_param", "list_waveform"]
+           "explain_observation", "stream_widths", "list_param", "list_waveform",
+           "HListOptions", "run"]
 
 _OBMARGIN = 6
 
@@ -305,3 +313,110 @@ def list_waveform(name: str, source: P.ParamFile, *, header: bool = False,
     if not raw:
         out.append(format_bar("END", width))
     return "".join(out)
+
+
+# ---------------------------------------------------------------- the tool
+
+@dataclass(frozen=True, kw_only=True)
+class HListOptions(ToolOptions):
+    """HList's options: ``hlist [options] file ...``.
+
+    Attributes
+    ----------
+    vq, playback : bool
+        ``-d``, ``-p``: refused (VQ symbols, audio playback).
+    end, start : int
+        ``-e N``, ``-s N``: the last and first sample listed (-1: not given).
+    header, target_header, obs_format, raw, no_data : bool
+        ``-h`` (source header), ``-t`` (target header), ``-o`` (observation
+        structure), ``-r`` (``%e`` values, no numbering), ``-z`` (no data).
+    items : int
+        ``-i``: items per line.
+    streams : int
+        ``-n``: number of streams.
+    source_format : str, optional
+        ``-F``: HTK only.
+    files : tuple of str
+        Before those of the ``-S`` scripts.
+    """
+    TOOL = "HList"
+    USAGE = "gaitkit hlist [options] file ..."
+    vq: bool = flag("d", "coerce observations to VQ symbols (not supported)")
+    end: int = switch("e", -1, types=(int,), low=0, help="end at sample N")
+    header: bool = flag("h", "print the source header")
+    items: int = switch("i", 10, types=(int,), low=1, high=100, help="items per line (10)")
+    streams: int = switch("n", 1, types=(int,), low=1, high=4, help="number of streams (1)")
+    obs_format: bool = flag("o", "print the observation structure")
+    playback: bool = flag("p", "play back audio (not supported)")
+    raw: bool = flag("r", "raw output: %e values, no numbering")
+    start: int = switch("s", -1, types=(int,), low=0, help="start at sample N")
+    target_header: bool = flag("t", "print the target header")
+    no_data: bool = flag("z", "do not print the data")
+    source_format: str | None = switch("F", help="source file format (HTK only)")
+    files: tuple = positional(rest=True)
+
+
+def _check(options):
+    for given, what in ((options.vq, "-d (VQ symbols)"), (options.playback,
+                                                         "-p (audio playback)")):
+        if given:
+            raise UsageError(f"HList: {what} is not supported by gaitkit")
+    if options.source_format is not None and options.source_format.upper() != "HTK":
+        raise UsageError(f"HList: source format {options.source_format} is not supported "
+                         "(gaitkit reads HTK format only)")
+    start, end = options.start, options.end
+    words = list(options.command_line if options.command_line is not None
+                 else options.to_argv())
+    # as HList: -e is checked against a -s given before it
+    if start >= 0 and end >= 0 and "-s" in words and "-e" in words \
+            and words.index("-s") < words.index("-e") and end < start:
+        raise UsageError(f"HList: -e {end} is before -s {start}")
+
+
+def run(options: HListOptions, out=None) -> int:
+    """Run HList: print every file (and every ``-S`` script's files).
+
+    Parameters
+    ----------
+    options : HListOptions
+    out : file, optional
+        Where the listing goes (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    out = out or sys.stdout
+    _check(options)
+    if options.echo_command:
+        out.write(options.echo_line() + "\n")
+    if options.version:
+        out.write(f"\ngaitkit {__version__}: HList mirror\n\n")
+    config = read_config(list(options.configs), tool="HLIST")
+    if options.show_config:
+        out.write(config.format())
+    pc = param_config(config)
+    config.get_int("TRACE", 0)
+    files = [parse_extended_name(f) for f in options.files]
+    for scp in options.scripts:
+        files.extend(read_script(scp))
+    for entry in files:
+        try:
+            conv = load_converted(entry, pc)
+        except OSError as exc:
+            raise GaitkitError(f"HList: cannot open {entry.physical}: {exc.strerror}") from None
+        try:
+            text = list_param(
+                entry.logical if entry.start is None else entry.text, conv.source, conv.data,
+                conv.kind, header=options.header, target_header=options.target_header,
+                obs_format=options.obs_format, print_data=not options.no_data,
+                raw=options.raw, start=options.start, end=options.end,
+                n_items=options.items, n_streams=options.streams, trace=options.trace)
+        except ValueError as exc:
+            raise UsageError(f"HList: {exc}") from None
+        out.write(text)
+    if options.show_config:
+        out.write(config.format())
+    out.flush()
+    return 0
