@@ -12,15 +12,21 @@ header saying ``_C`` over uncompressed floats (an unreadable file).
 """
 from __future__ import annotations
 
+import sys
+from dataclasses import dataclass
+
 import numpy as np
 
-from gaitkit.errors import HTKFormatError
+from gaitkit import __version__
+from gaitkit.errors import GaitkitError, HTKFormatError, UsageError
 from gaitkit.htk import deltas as D
 from gaitkit.htk import param as P
-from gaitkit.htk.config import ParamConfig
-from gaitkit.htk.script import ScriptEntry, parse_extended_name, select_frames
+from gaitkit.htk.args import ToolOptions, positional, switch
+from gaitkit.htk.config import ParamConfig, param_config, read_config
+from gaitkit.htk.script import ScriptEntry, parse_extended_name, read_script, select_frames
 
-__all__ = ["Converted", "load_converted", "chop", "copy_files", "target_kind_of"]
+__all__ = ["Converted", "load_converted", "chop", "copy_files", "target_kind_of",
+           "HCopyOptions", "run", "MAXTIME"]
 
 
 class Converted:
@@ -177,3 +183,172 @@ def copy_files(sources, target: str, pc: ParamConfig, *, start: float | None = N
                              crc=pc.save_with_crc, byte_order=pc.write_order)
     except ValueError as exc:
         raise HTKFormatError(f"cannot save: {exc}", target) from None
+
+
+# ---------------------------------------------------------------- the tool
+
+#: HCopy's largest -s/-e time (100 ns).
+MAXTIME = 1e13
+
+
+def _unsupported(what):
+    def refuse(value, tool):
+        raise UsageError(f"{tool}: {what} is not supported by gaitkit (label files)")
+    return refuse
+
+
+def _label_switch(letter, types, what):
+    """One of HCopy's label switches, which gaitkit refuses."""
+    return switch(letter, types=types, min_values=1 if len(types) > 1 else None,
+                  help=what + " (not supported)", convert=_unsupported(what))
+
+
+@dataclass(frozen=True, kw_only=True)
+class HCopyOptions(ToolOptions):
+    """HCopy's options: ``hcopy [options] src [+ src ...] tgt ...``.
+
+    Reads ``SOURCEKIND``, ``TARGETKIND``, ``DELTAWINDOW``, ``ACCWINDOW``,
+    ``THIRDWINDOW``, ``SIMPLEDIFFS``, ``SAVECOMPRESSED``, ``SAVEWITHCRC``,
+    ``NATURALREADORDER`` and ``NATURALWRITEORDER`` from the ``-C`` files.
+    The label switches (``-a -i -l -m -n -x -G -I -L -P -X``) are refused.
+
+    Attributes
+    ----------
+    end, start : float, optional
+        ``-e t``, ``-s t``: end and start of the copy (100 ns).
+    trace_width : int
+        ``-t n``: trace line width.
+    source_format, target_format : str, optional
+        ``-F``, ``-O``: HTK only.
+    words : tuple of str
+        ``src [+ src ...] tgt`` groups, before those of the ``-S`` scripts.
+    """
+    TOOL = "HCopy"
+    USAGE = "gaitkit hcopy [options] src [+ src ...] tgt ..."
+    end: float | None = switch("e", types=(float,), low=-MAXTIME, high=MAXTIME,
+                               help="end copy at time t (100 ns)")
+    start: float | None = switch("s", types=(float,), low=0, high=MAXTIME,
+                                 help="start copy at time t (100 ns)")
+    trace_width: int = switch("t", 70, types=(int,), low=10, high=100000,
+                              help="trace line width (70)")
+    source_format: str | None = switch("F", help="source file format (HTK only)")
+    target_format: str | None = switch("O", help="target file format (HTK only)")
+    aux_labels: int | None = _label_switch("a", (int,), "-a (auxiliary labels)")
+    out_mlf: str | None = _label_switch("i", (str,), "-i (output MLF)")
+    label_out_dir: str | None = _label_switch("l", (str,), "-l (label output dir)")
+    label_margin: float | None = _label_switch("m", (float,), "-m (label margins)")
+    label_index: tuple | None = _label_switch("n", (int, int), "-n (label index extraction)")
+    extract_label: tuple | None = _label_switch("x", (str, int), "-x (label extraction)")
+    label_format: str | None = _label_switch("G", (str,), "-G (label format)")
+    in_mlf: str | None = _label_switch("I", (str,), "-I (input MLF)")
+    label_dir: str | None = _label_switch("L", (str,), "-L (label dir)")
+    out_label_format: str | None = _label_switch("P", (str,), "-P (label format)")
+    label_ext: str | None = _label_switch("X", (str,), "-X (label extension)")
+    words: tuple = positional(rest=True)
+
+
+def _groups(words):
+    """Split ``s1 + s2 t1 s3 t2`` into ([s1, s2], t1), ([s3], t2)."""
+    groups = []
+    i = 0
+    while len(words) - i > 1:
+        sources = [words[i]]
+        i += 1
+        target = words[i]
+        i += 1
+        while target.text == "+":
+            if i >= len(words):
+                raise UsageError("HCopy: append file name expected after +")
+            sources.append(words[i])
+            i += 1
+            if i >= len(words):
+                raise UsageError("HCopy: target file or + operator expected")
+            target = words[i]
+            i += 1
+        groups.append((sources, target))
+    if i < len(words):
+        raise UsageError("HCopy: target file or + operator expected")
+    return groups
+
+
+def _trace_line(items, width):
+    out, linelen = [], 0
+    for k, item in enumerate(items):
+        out.append(item + " ")
+        linelen += len(item) + 1
+        if linelen > width and k + 2 < len(items):
+            out.append("\n    ")
+            linelen = 0
+    if linelen > 0:
+        out.append("\n")
+    return "".join(out)
+
+
+def run(options: HCopyOptions, out=None) -> int:
+    """Run HCopy: convert and copy every ``src [+ src ...] tgt`` group.
+
+    Parameters
+    ----------
+    options : HCopyOptions
+    out : file, optional
+        The trace (standard output).
+
+    Returns
+    -------
+    int
+        0.
+    """
+    out = out or sys.stdout
+    for fmt in (options.source_format, options.target_format):
+        if fmt is not None and fmt.upper() != "HTK":
+            raise UsageError(f"HCopy: file format {fmt} is not supported "
+                             "(gaitkit reads and writes HTK format only)")
+    cmdline = options.echo_line() + "\n"
+    if options.echo_command:
+        out.write(cmdline)
+    if options.version:
+        out.write(f"\ngaitkit {__version__}: HCopy mirror\n\n")
+    config = read_config(list(options.configs), tool="HCOPY")
+    if options.show_config:
+        out.write(config.format())
+    words = [parse_extended_name(w) for w in options.words]
+    for scp in options.scripts:
+        words.extend(read_script(scp))
+    groups = _groups(words)
+    if not groups:
+        raise UsageError("HCopy: no source and target files given")
+    pc = param_config(config)
+    trace = options.trace or config.get_int("TRACE", 0)
+    for sources, target in groups:
+        if trace & 2:
+            first = sources[0]
+            try:
+                head = P.read_header(first.physical, byte_order=pc.read_order)
+            except OSError:
+                head = None
+            if head is not None:
+                tk = target_kind_of(head.parm_kind & ~(P.HASCOMPX | P.HASCRCC), pc)
+                out.write(f"Source file format: HTK [{P.kind_name(head.parm_kind)}]\n")
+                out.write(f"Target file format: HTK [{P.kind_name(tk)}]\n")
+                out.write(f"Source rate: {head.samp_period:.0f} Target rate: "
+                          f"{head.samp_period:.0f} \n")
+        try:
+            copy_files(sources, target.text, pc, start=options.start, end=options.end)
+        except OSError as exc:
+            raise GaitkitError(f"HCopy: cannot open {exc.filename}: {exc.strerror}") from None
+        if trace & 1:
+            items = [sources[0].text]
+            for s in sources[1:]:
+                items += ["+", s.text]
+            items += ["->", target.text]
+            out.write(_trace_line(items, options.trace_width))
+    # HTS 2.3's HCopy prints the command line and the configuration once more
+    # after the last file, then HShell's Exit prints the configuration again
+    # (see ../shared/fixtures/htk/logs/hcopy/*.log).
+    if options.echo_command:
+        out.write(cmdline)
+    if options.show_config:
+        out.write(config.format())
+        out.write(config.format())
+    out.flush()
+    return 0
