@@ -9,9 +9,11 @@ from click.testing import CliRunner
 from gaitkit.cli.main import cli
 from gaitkit.htk.param import read_param, write_param
 
-HTK_COMMANDS = ("hcompv", "hinit", "hrest", "herest", "hhed", "hvite", "hresults", "hmgens")
+HTK_COMMANDS = ("hlist", "hcopy", "hcompv", "hinit", "hrest", "herest", "hhed", "hvite",
+                "hresults", "hmgens")
 MODELS = "diag/hmm4/hmmdefs"
 TAKE = "param/USER_D_A/dataset-1_walk_old_002.htk"
+TAKE_TRAIN = "param/USER_D_A/dataset-1_walk_active_001.htk"
 
 
 def invoke(*argv):
@@ -51,11 +53,23 @@ def test_help_and_no_arguments(command):
     ("hhed", ["-H", "m", "a", "b", "c"], "expected 2 file argument(s), got 3"),
     ("hmgens", ["-c", "1", "-H", "m", "l", "x"], "-c 1 (EM-based generation) is not supported"),
     ("hresults", ["-z"], "-z needs 1 value(s)"),
+    ("hlist", ["-s", "5", "-e", "2", "x.htk"], "HList: -e 2 is before -s 5"),
+    ("hlist", ["-p", "x.htk"], "HList: -p (audio playback) is not supported by gaitkit"),
+    ("hlist", ["-F", "WAV", "x.htk"], "HList: source format WAV is not supported"),
+    ("hcopy", ["-x", "L", "a", "b"], "HCopy: -x (label extraction) is not supported"),
+    ("hcopy", ["-t", "5", "a", "b"], "HCopy: -t 5 is below its minimum 10"),
+    ("hcopy", ["a", "+"], "HCopy: append file name expected after +"),
 ])
 def test_usage_errors_exit_2_and_say_what_is_wrong(train_dir, command, argv, message):
     r = invoke(command, *argv)
     assert r.exit_code == 2, r.output
     assert message in r.output
+
+
+def test_hlist_checks_e_only_against_an_earlier_s(train_dir):
+    """As HList: ``-e 2 -s 5`` is not checked (-e came first); nothing is listed."""
+    r = invoke("hlist", "-e", "2", "-s", "5", "-r", TAKE_TRAIN)
+    assert r.exit_code == 0, r.output
 
 
 def test_missing_output_folder_exits_1_naming_it(train_dir, tmp_path):
