@@ -27,7 +27,7 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
-from gaitkit.htk.args import flag, switch
+from gaitkit.htk.args import switch
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
     load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi

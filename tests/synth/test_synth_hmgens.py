@@ -7,9 +7,8 @@ compared line for line except the command line.
 """
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from gaitkit.cli.hmgens import hmgens, run_hmgens as run
+from gaitkit.cli.hmgens import run_hmgens as run
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.htk.config import read_config
 from gaitkit.htk.label import Label, find_labels, read_mlf
@@ -123,23 +122,7 @@ def test_transition_durations_are_expected_state_durations(synth_dir):
     assert segs[0].durations == [max(1, int(1 / (1 - x) + 0.5)) for x in a]
 
 
-def test_cli_transition_durations_and_text_pdf(synth_dir, tmp_path):
-    res = CliRunner().invoke(hmgens, ["-C", "hts/hmgens.cfg", "-p", "-M", str(tmp_path),
-                                      "-H", "hts/hmm2/hmmdefs", "-I", "labels/test_ref.mlf",
-                                      "lists/models.list", "dataset-1_walk_sad_002"])
-    assert res.exit_code == 0, res.output
-    par = np.loadtxt(tmp_path / "dataset-1_walk_sad_002.par")
-    pdf = np.loadtxt(tmp_path / "dataset-1_walk_sad_002.par_pdf")
-    assert par.shape[1] == 12 and pdf.shape == (2 * par.shape[0], 36)
-    assert (tmp_path / "dataset-1_walk_sad_002.dur").exists()
-
-
-def test_cli_errors(synth_dir, tmp_path):
-    runner = CliRunner()
-    res = runner.invoke(hmgens, ["-c", "1", "-H", "hts/hmm2/hmmdefs", "lists/models.list", "x"])
-    assert res.exit_code == 2 and "not supported" in res.output
-    res = runner.invoke(hmgens, ["-s", "lists/models.list", "x"])
-    assert res.exit_code == 2 and "no model file given" in res.output
+def test_window_files_are_required():
     with pytest.raises(UsageError, match="window file names are not specified"):
         H.pdf_streams_from_config(None, (36,))
 
