@@ -43,7 +43,7 @@ from gaitkit.fileio import atomic_write
 from gaitkit.htk.args import ToolOptions, flag, positional, switch
 from gaitkit.htk.config import read_config
 from gaitkit.htk.hmmlist import read_hmm_list
-from gaitkit.htk.label import find_labels, read_mlf
+from gaitkit.htk.label import find_labels, label_file_name, read_mlf
 from gaitkit.htk.mmf import read_mmf
 from gaitkit.htk.script import read_script
 from gaitkit.synth.mlpg import MLPGSystem
@@ -586,7 +586,6 @@ def write_durations(path, segments):
 
 def output_name(label_path, out_dir, ext) -> str:
     """HTK's MakeFN: the label name's base with `out_dir` and `ext`."""
-    from gaitkit.htk.label import label_file_name
     return label_file_name(label_path, label_dir=out_dir, label_ext=ext)
 
 
