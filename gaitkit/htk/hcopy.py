@@ -12,6 +12,7 @@ header saying ``_C`` over uncompressed floats (an unreadable file).
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import dataclass
 
@@ -199,8 +200,10 @@ def _unsupported(what):
 
 def _label_switch(letter, types, what):
     """One of HCopy's label switches, which gaitkit refuses."""
-    return switch(letter, types=types, min_values=1 if len(types) > 1 else None,
-                  help=what + " (not supported)", convert=_unsupported(what))
+    sw = switch(letter, types=types, min_values=1 if len(types) > 1 else None,
+                help=what + " (not supported)", convert=_unsupported(what))
+    sw.metadata = {**sw.metadata, "unsupported": what}
+    return sw
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -299,6 +302,9 @@ def run(options: HCopyOptions, out=None) -> int:
         0.
     """
     out = out or sys.stdout
+    for f in dataclasses.fields(options):
+        if "unsupported" in f.metadata and getattr(options, f.name) is not None:
+            _unsupported(f.metadata["unsupported"])(None, "HCopy")
     for fmt in (options.source_format, options.target_format):
         if fmt is not None and fmt.upper() != "HTK":
             raise UsageError(f"HCopy: file format {fmt} is not supported "

@@ -75,3 +75,9 @@ def test_options_are_frozen():
     opts = HHEdOptions(edit_script="e.hed", hmm_list="list")
     with pytest.raises(AttributeError):
         opts.binary = True
+
+
+def test_hcopy_refuses_label_options_given_directly_too():
+    from gaitkit.htk import hcopy
+    with pytest.raises(UsageError, match=r"HCopy: -L \(label dir\) is not supported"):
+        hcopy.run(hcopy.HCopyOptions(label_dir="labels", words=("a.htk", "b.htk")))
