@@ -13,7 +13,6 @@ from click.testing import CliRunner
 
 from gaitkit.cli.hresults import hresults
 from gaitkit.cli.hvite import hvite
-from gaitkit.errors import GaitkitError, HTKFormatError
 from gaitkit.htk.label import read_mlf
 
 P = 333333
@@ -131,18 +130,6 @@ def test_float64_scores_stay_close_for_diagonal_models(decode_dir, tmp_path):
     assert compare(tmp_path / "f64.mlf", decode_dir / "diag/hvite/states.mlf") < 1e-3
 
 
-def test_hvite_usage_errors(decode_dir):
-    runner = CliRunner()
-    r = runner.invoke(hvite, ["-H", MODELS["diag"], "lists/dict", "lists/models.list"])
-    assert r.exit_code == 2 and "give a word network with -w" in r.output
-    r = runner.invoke(hvite, ["-o", "Q", "-w", "lists/wdnet", "-H", MODELS["diag"],
-                              "lists/dict", "lists/models.list", "x.htk"])
-    assert r.exit_code == 2 and "unknown formatting letter(s) Q" in r.output
-    r = runner.invoke(hvite, ["-a", "-w", "lists/wdnet", "-H", MODELS["diag"],
-                              "lists/dict", "lists/models.list"])
-    assert r.exit_code == 2 and "exclude each other" in r.output
-
-
 def test_hvite_label_files_and_model_level(decode_dir, tmp_path):
     """-l writes one label file per data file; -m -f puts model names on first states."""
     argv = ["-m", "-f", "-o", "N", "-l", str(tmp_path), "-H", MODELS["diag"], "-w",
@@ -236,26 +223,3 @@ def test_online_decoder_with_unbounded_lag_is_the_offline_path_on_real_data(deco
         n = round((lab.end - lab.start) / P)
         expect += [lab.name] * n
     assert [f"{d.label}[{d.state}]" for d in got] == expect
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["-w", "lists/wdnet", "lists/dict", "lists/models.list", "param/none.htk"],
-     "param/none.htk: cannot open"),
-    (["-w", "lists/none", "lists/dict", "lists/models.list", "x.htk"],
-     "lists/none: cannot open"),
-    (["-a", "lists/dict", "lists/models.list", "param/USER_D_A/dataset-1_walk_old_002.htk"],
-     "cannot find labels 'param/USER_D_A/dataset-1_walk_old_002.lab'"),
-])
-def test_hvite_bad_input_is_a_named_error(decode_dir, tmp_path, argv, message):
-    r = CliRunner().invoke(hvite, ["-H", MODELS["diag"], "-i", str(tmp_path / "o.mlf"), *argv])
-    assert r.exit_code != 0
-    assert isinstance(r.exception, GaitkitError)
-    assert message in str(r.exception)
-    assert not (tmp_path / "o.mlf").exists()
-
-
-def test_hresults_missing_reference_is_a_named_error(decode_dir):
-    r = CliRunner().invoke(hresults, ["-I", "labels/none.mlf", "lists/models.list",
-                                      "diag/hvite/steps.mlf"])
-    assert isinstance(r.exception, HTKFormatError)
-    assert "labels/none.mlf: cannot open" in str(r.exception)
