@@ -75,3 +75,20 @@ def test_gaitkit_backend_refuses_command_lines_and_unknown_options(tmp_path):
         backend.run_command("hparse", ["grammar", "wdnet"], tmp_path / "hparse.log")
     with pytest.raises(UsageError, match="gaitkit has no mirror taking dict"):
         backend.run({}, tmp_path / "x.log")
+
+
+def test_the_recipe_never_imports_the_cli_nor_builds_modules_by_name():
+    import ast
+    from pathlib import Path
+
+    import gaitkit.recipe
+
+    for path in Path(gaitkit.recipe.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                assert not (node.module or "").startswith("gaitkit.cli"), (path, node.lineno)
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith("gaitkit.cli") for a in node.names), path
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+                assert node.func.id != "__import__", (path, node.lineno)
