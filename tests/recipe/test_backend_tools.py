@@ -8,11 +8,14 @@ it and compare the log with the command's own output.
 """
 from __future__ import annotations
 
+import ast
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
+import gaitkit.recipe
 from gaitkit.cli.main import cli
 from gaitkit.decode.hvite import HViteOptions
 from gaitkit.decode.results import HResultsOptions
@@ -78,11 +81,6 @@ def test_gaitkit_backend_refuses_command_lines_and_unknown_options(tmp_path):
 
 
 def test_the_recipe_never_imports_the_cli_nor_builds_modules_by_name():
-    import ast
-    from pathlib import Path
-
-    import gaitkit.recipe
-
     for path in Path(gaitkit.recipe.__file__).parent.glob("*.py"):
         tree = ast.parse(path.read_text(), str(path))
         for node in ast.walk(tree):
