@@ -212,8 +212,9 @@ def switch(letter, default=None, *, types=(str,), min_values=None, repeat=False,
     types, min_values, repeat, low, high, help
         As :class:`Switch`.  A repeatable switch's field is a tuple.
     convert : callable(value, tool), optional
-        Turns the parsed value into the field's value (``-u tmvw`` into a
-        set of letters); raises :class:`UsageError`.
+        Turns the parsed value (of each occurrence, for a repeatable
+        switch) into the field's value (``-u tmvw`` into a set of
+        letters); raises :class:`UsageError`.
     to_text : callable(value) -> list of str, optional
         The inverse of `convert`: the switch's values on a command line.
     """
@@ -317,10 +318,12 @@ class ToolOptions:
             sw = f.metadata.get("switch")
             if sw is not None and sw.letter in args:
                 value = args.get(sw.letter)
-                if sw.repeat:
-                    value = tuple(value)
                 convert = f.metadata.get("convert")
-                kwargs[f.name] = convert(value, cls.TOOL) if convert else value
+                if sw.repeat:
+                    kwargs[f.name] = tuple(convert(v, cls.TOOL) if convert else v
+                                           for v in value)
+                else:
+                    kwargs[f.name] = convert(value, cls.TOOL) if convert else value
         kwargs.update(cls._positionals(pos, kwargs))
         return cls(**kwargs, command_line=tuple(argv))
 
