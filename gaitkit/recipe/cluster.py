@@ -1,0 +1,188 @@
+"""Where the recipe's tasks run: in this process, or on a Dask cluster.
+
+An *engine* maps a function over a list of tasks and gives the results
+back in task order.  Three kinds, chosen by :func:`open_engine`:
+
+* in process (neither ``workers`` nor ``scheduler``): a plain loop; Dask
+  is not imported;
+* ``workers=N``: a ``distributed.LocalCluster`` of N worker processes,
+  one thread each, started for the run and closed after it;
+* ``scheduler="tcp://host:8786"`` (or ``GAITKIT_SCHEDULER``): an
+  existing cluster, started with ``dask scheduler`` and ``dask worker``.
+
+Dask (``pip install 'gaitkit[cluster]'``) is only imported by the last
+two.  The engine never decides what a result is: the callers split their
+work so that it does not depend on the number of workers (e.g. HERest's
+fixed shards, :mod:`gaitkit.train.shards`) and reduce the results in task
+order, so every engine gives the same model bit for bit.
+
+Faults: a worker that dies mid-task has its task rerun on another worker
+(Dask reschedules the tasks of a lost worker); a task that raises is
+retried `retries` times, then its error reaches the caller naming the
+worker; a scheduler that cannot be reached within `timeout` seconds is a
+:class:`~gaitkit.errors.GaitkitError` naming its address.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+
+from gaitkit.errors import GaitkitError, UsageError
+
+__all__ = ["InProcessEngine", "DaskEngine", "open_engine", "SCHEDULER_ENV"]
+
+#: The environment variable naming an existing scheduler.
+SCHEDULER_ENV = "GAITKIT_SCHEDULER"
+
+
+class InProcessEngine:
+    """Runs every task here, one after another."""
+
+    name = "in-process"
+
+    def describe(self) -> str:
+        return "in process"
+
+    def map(self, fn, items, *, shared=(), label=None, progress=None):
+        """``[fn(*shared, item) for item in items]``, with progress after each."""
+        items = list(items)
+        out = []
+        for k, item in enumerate(items):
+            out.append(fn(*shared, item))
+            if progress is not None:
+                progress(k + 1, len(items))
+        return out
+
+
+def _run_task(fn, *args):
+    """Run one task on a worker; its error names the worker."""
+    try:
+        return fn(*args)
+    except (GaitkitError, OSError, ValueError) as exc:
+        try:
+            from distributed import get_worker  # optional extra, present on a worker
+            where = get_worker().address
+        except (ImportError, ValueError):
+            where = "a worker"
+        raise GaitkitError(f"on worker {where}: {exc}") from None
+
+
+class DaskEngine:
+    """Runs tasks on a Dask cluster (a local one, or one given by address).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Start a ``LocalCluster`` of this many worker processes.
+    scheduler : str, optional
+        Connect to this scheduler (``tcp://host:port``) instead.
+    timeout : float, s
+        How long to wait for the scheduler.
+    retries : int
+        Reruns of a task that raised, before its error is reported.
+    """
+
+    name = "dask"
+
+    def __init__(self, workers=None, scheduler=None, *, timeout=10.0, retries=2):
+        if (workers is None) == (scheduler is None):
+            raise UsageError("a Dask engine needs either a number of workers or a "
+                             "scheduler address")
+        if workers is not None and int(workers) < 1:
+            raise UsageError(f"--workers must be at least 1, got {workers}")
+        self.workers = None if workers is None else int(workers)
+        self.scheduler = scheduler
+        self.timeout = float(timeout)
+        self.retries = int(retries)
+        self._client = None
+        self._cluster = None
+
+    def describe(self) -> str:
+        if self.scheduler is not None:
+            return f"dask scheduler {self.scheduler}"
+        return f"dask LocalCluster of {self.workers} worker process" + \
+            ("es" if self.workers != 1 else "")
+
+    def __enter__(self):
+        try:
+            # optional extra: only a cluster run needs Dask
+            import distributed
+        except ImportError:
+            raise UsageError("running on a Dask cluster needs the cluster extra: "
+                             "pip install 'gaitkit[cluster]'") from None
+        if self.scheduler is not None:
+            try:
+                self._client = distributed.Client(self.scheduler, timeout=self.timeout,
+                                                  set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise GaitkitError(f"cannot reach the Dask scheduler at {self.scheduler} "
+                                   f"within {self.timeout:g} s ({exc})") from None
+        else:
+            self._cluster = distributed.LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True,
+                host="127.0.0.1", dashboard_address=None, silence_logs=40)
+            self._client = distributed.Client(self._cluster, set_as_default=False)
+        return self
+
+    def __exit__(self, *exc):
+        with contextlib.suppress(Exception):
+            self._client.close()
+        if self._cluster is not None:
+            with contextlib.suppress(Exception):
+                self._cluster.close()
+        self._client = self._cluster = None
+        return False
+
+    def map(self, fn, items, *, shared=(), label=None, progress=None):
+        """Run ``fn(*shared, item)`` for every item on the cluster; results in order.
+
+        The `shared` arguments (the model set) are sent to the workers once,
+        not once per task.
+        """
+        if self._client is None:
+            raise GaitkitError("the Dask engine is not open (use it in a with block)")
+        from distributed import as_completed  # optional extra, imported by __enter__
+
+        items = list(items)
+        # a list of one: scatter would take an iterable (a model set) apart
+        shared_futures = [self._client.scatter([s], broadcast=True, hash=False)[0]
+                          for s in shared]
+        futures = [self._client.submit(_run_task, fn, *shared_futures, item, pure=False,
+                                       retries=self.retries)
+                   for item in items]
+        try:
+            done = 0
+            for _ in as_completed(futures, loop=self._client.loop, raise_errors=False):
+                done += 1
+                if progress is not None:
+                    progress(done, len(futures))
+            return self._client.gather(futures)
+        finally:
+            for f in futures + shared_futures:
+                f.release()
+
+
+def open_engine(workers=None, scheduler=None, *, timeout=10.0, retries=2, environ=None):
+    """The engine the options ask for (a context manager).
+
+    Parameters
+    ----------
+    workers : int, optional
+        ``--workers N``.
+    scheduler : str, optional
+        ``--scheduler ADDRESS``; else ``GAITKIT_SCHEDULER`` when it is set
+        and `workers` is not given.
+
+    Returns
+    -------
+    InProcessEngine or DaskEngine
+        Use in a ``with`` block.
+    """
+    environ = os.environ if environ is None else environ
+    if workers is not None and scheduler is not None:
+        raise UsageError("--workers and --scheduler exclude each other")
+    if workers is None and scheduler is None:
+        scheduler = environ.get(SCHEDULER_ENV) or None
+    if workers is None and scheduler is None:
+        return contextlib.nullcontext(InProcessEngine())
+    return DaskEngine(workers, scheduler, timeout=timeout, retries=retries)

@@ -1,0 +1,166 @@
+"""The Dask engine: the same statistics on any cluster, and its faults.
+
+Skips when the ``cluster`` extra (dask.distributed) is not installed;
+``.ci/run`` installs it.  Everything runs on loopback and is bounded in
+time by the engine's own timeouts.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.htk.hmmlist import read_hmm_list
+from gaitkit.htk.label import find_labels, read_mlf
+from gaitkit.htk.mmf import read_mmf
+from gaitkit.recipe.cluster import DaskEngine, InProcessEngine, open_engine
+from gaitkit.train.shards import collect_sharded, load_frames, utterances_of
+
+distributed = pytest.importorskip(
+    "distributed", reason="the cluster extra (pip install 'gaitkit[cluster]') is not installed")
+
+SHARD = 700     # frames: the 25 fixture takes (4890 frames) in 7 shards
+
+
+@pytest.fixture(scope="module")
+def chain(fixtures_dir):
+    train = fixtures_dir / "train"
+    ms = read_mmf([train / "diag" / "hmm0" / "hmmdefs"],
+                  hmm_list=read_hmm_list(train / "lists" / "models.list"))
+    mlf = read_mlf(train / "labels" / "steps.mlf")
+    entries = []
+    for path in sorted((train / "param" / "USER_D_A").glob("*.htk")):
+        names = [lab.name for lab in find_labels(str(path), mlfs=[mlf]).labels]
+        entries.append((str(path), str(path), names))
+    return ms, entries
+
+
+@pytest.fixture(scope="module")
+def reference(chain):
+    ms, entries = chain
+    acc, _ = collect_sharded(ms, utterances_of(entries), shard_frames=SHARD)
+    return acc
+
+
+@pytest.fixture(scope="module")
+def local2():
+    with DaskEngine(workers=2, timeout=30) as engine:
+        yield engine
+
+
+def _bits(acc):
+    return [getattr(m, a).tobytes() for m in acc.models.values()
+            for a in ("trans", "occ", "gauss_occ", "sum_x", "sum_xx")] + \
+        [acc.log_prob, acc.n_frames]
+
+
+def test_no_options_run_in_process_without_dask(monkeypatch):
+    monkeypatch.delenv("GAITKIT_SCHEDULER", raising=False)
+    with open_engine() as engine:
+        assert isinstance(engine, InProcessEngine)
+    with pytest.raises(UsageError, match="--workers and --scheduler exclude each other"):
+        open_engine(workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_scheduler_comes_from_the_environment():
+    engine = open_engine(environ={"GAITKIT_SCHEDULER": "tcp://127.0.0.1:9"})
+    assert isinstance(engine, DaskEngine) and engine.scheduler == "tcp://127.0.0.1:9"
+
+
+def test_local_cluster_of_two_gives_the_in_process_bits(chain, reference, local2):
+    ms, entries = chain
+    acc, results = collect_sharded(ms, utterances_of(entries), local2, shard_frames=SHARD)
+    assert _bits(acc) == _bits(reference)
+    assert len(results) == 25
+
+
+def test_shipped_data_gives_the_same_bits(chain, reference, local2):
+    ms, entries = chain
+    acc, _ = collect_sharded(ms, utterances_of(entries, ship_data=True), local2,
+                             shard_frames=SHARD)
+    assert _bits(acc) == _bits(reference)
+
+
+def test_killed_worker_is_replaced_and_the_result_is_the_same(chain, reference, tmp_path):
+    """The first load of one file kills its worker; Dask reruns the shard elsewhere."""
+    ms, entries = chain
+    marker = str(tmp_path / "killed-once")
+    victim = entries[10][0]
+
+    def load(utt):          # pickled by value (a closure), so workers need no test module
+        if utt.key == victim and not os.path.exists(marker):
+            open(marker, "w").close()
+            os._exit(1)
+        return load_frames(utt)
+
+    with DaskEngine(workers=2, timeout=30) as engine:
+        acc, _ = collect_sharded(ms, utterances_of(entries), engine, shard_frames=SHARD,
+                                 load=load)
+    assert os.path.exists(marker)
+    assert _bits(acc) == _bits(reference)
+
+
+def test_file_a_worker_cannot_read_names_the_file_and_the_worker(chain, local2, tmp_path):
+    ms, entries = chain
+    utts = utterances_of(entries[:3])
+    gone = tmp_path / "gone.htk"
+    gone.write_bytes(open(entries[1][1], "rb").read())
+    utts[1] = utts[1].__class__(utts[1].key, str(gone), utts[1].names, utts[1].n_frames)
+    gone.unlink()
+    with pytest.raises(GaitkitError, match=r"on worker tcp://127\.0\.0\.1:\d+: .*gone\.htk"):
+        collect_sharded(ms, utts, local2, shard_frames=SHARD)
+
+
+def test_unreachable_scheduler_is_named_within_the_timeout():
+    with socket.socket() as s:          # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    with pytest.raises(GaitkitError, match=rf"cannot reach the Dask scheduler at {address} "
+                                           r"within 2 s"):
+        with DaskEngine(scheduler=address, timeout=2):
+            pass
+    assert time.monotonic() - t0 < 20
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_scheduler_and_worker_started_with_the_dask_command(chain, reference, tmp_path):
+    """A real cluster: ``dask scheduler`` and ``dask worker`` as separate processes."""
+    ms, entries = chain
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask_cmd = [sys.executable, "-m", "dask"]        # the `dask` command of the extra
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    logs = open(tmp_path / "dask.log", "w")
+    procs = [subprocess.Popen(dask_cmd + ["scheduler", "--host", "127.0.0.1", "--port",
+                                          str(port), "--no-dashboard"],
+                              stdout=logs, stderr=subprocess.STDOUT, env=env)]
+    try:
+        procs.append(subprocess.Popen(
+            dask_cmd + ["worker", address, "--nworkers", "1", "--nthreads", "1",
+                        "--no-dashboard", "--host", "127.0.0.1"],
+            stdout=logs, stderr=subprocess.STDOUT, env=env))
+        with DaskEngine(scheduler=address, timeout=30) as engine:
+            engine._client.wait_for_workers(1, timeout=60)
+            acc, _ = collect_sharded(ms, utterances_of(entries), engine, shard_frames=SHARD)
+        assert _bits(acc) == _bits(reference)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        logs.close()
