@@ -1,0 +1,176 @@
+"""Benchmark: one HERest iteration in process and on a local Dask cluster.
+
+The corpus is the synthetic walker's (``gaitkit prepare --synthetic``),
+grown with ``--takes`` and ``--seconds`` to about ``--frames`` frames
+(10^6 by default: 11 styles x 51 takes x 60 s at 30 fps, 189 dims,
+USER_D_A); the models are the recipe's, trained on a small corpus of the
+same walker, full covariance, 5 states.  One iteration is the E-step over
+the fixed shards of the training list (:mod:`gaitkit.train.shards`) plus
+the M-step, exactly as ``gaitkit train`` runs it.
+
+It prints, for in process and for LocalClusters of 1 and 2 workers:
+seconds and frames/s of the iteration (cluster start-up excluded, printed
+apart), the speed-up over in process, the peak memory of the client
+(growth during the iteration) and of each worker, and the bytes sent per
+iteration (model set to every worker, shard descriptions, accumulators
+back).  Every engine's accumulators are checked to be bit-identical.
+
+Usage::
+
+    python tools/bench_cluster.py [--frames 1000000] [--workers 1,2]
+                                  [--shard-frames 50000] [--out out/bench_cluster]
+
+The corpus and models are kept in ``--out`` and reused by later runs.
+The load average of the machine is printed with the figures.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import pickle
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from gaitkit.blas import use_threads  # noqa: E402
+from gaitkit.htk.hmmlist import read_hmm_list  # noqa: E402
+from gaitkit.htk.label import find_labels, read_mlf  # noqa: E402
+from gaitkit.htk.mmf import read_mmf  # noqa: E402
+from gaitkit.htk.script import read_script  # noqa: E402
+from gaitkit.recipe.cluster import DaskEngine  # noqa: E402
+from gaitkit.recipe.prepare import prepare_synthetic  # noqa: E402
+from gaitkit.recipe.train import train_models  # noqa: E402
+from gaitkit.train.herest import reestimate  # noqa: E402
+from gaitkit.train.shards import collect_sharded, partition, utterances_of  # noqa: E402
+
+FPS = 30.0
+SECONDS = 60.0
+STYLES = 11
+
+
+def _status_kb(field, pid="self"):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    return 0
+
+
+def _reset_peak():
+    # Linux: writing 5 to clear_refs resets VmHWM to the current RSS
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def _worker_peak_mb():
+    return _status_kb("VmHWM") / 1024.0
+
+
+def build(out, frames, shard_frames):
+    corpus = os.path.join(out, f"corpus_{frames}")
+    takes = max(1, math.ceil(frames / (STYLES * SECONDS * FPS)))
+    if not os.path.isfile(os.path.join(corpus, "manifest.json")):
+        t0 = time.perf_counter()
+        prepare_synthetic(corpus, takes=takes, seconds=SECONDS, fps=FPS)
+        print(f"corpus: {takes} takes x {STYLES} styles x {SECONDS:g} s prepared in "
+              f"{time.perf_counter() - t0:.0f} s", flush=True)
+    models = os.path.join(out, "models")
+    if not os.path.isfile(os.path.join(models, "hmmdefs")):
+        small = os.path.join(out, "corpus_small")
+        if not os.path.isfile(os.path.join(small, "manifest.json")):
+            prepare_synthetic(small, takes=2, seconds=8.0, fps=FPS)
+        t0 = time.perf_counter()
+        train_models(small, models)
+        print(f"models trained on the small corpus in {time.perf_counter() - t0:.0f} s",
+              flush=True)
+    names = read_hmm_list(os.path.join(models, "models.list"))
+    ms = read_mmf([os.path.join(models, "hmmdefs")], hmm_list=names)
+    mlf = read_mlf(os.path.join(corpus, "labels", "steps.mlf"))
+    entries = []
+    for e in read_script(os.path.join(corpus, "lists", "all.scp")):
+        path = os.path.join(corpus, e.physical)
+        labels = find_labels(e.logical, mlfs=[mlf]).labels
+        entries.append((e.logical, path, [lab.name for lab in labels]))
+    utts = utterances_of(entries)
+    return ms, utts
+
+
+def iteration(ms, utts, engine, shard_frames):
+    t0 = time.perf_counter()
+    acc, _ = collect_sharded(ms, utts, engine, shard_frames=shard_frames)
+    model = pickle.loads(pickle.dumps(ms))          # the M-step edits its model set
+    reestimate(model, acc)
+    return acc, time.perf_counter() - t0
+
+
+def _bits(acc):
+    return [getattr(m, a).tobytes() for m in acc.models.values()
+            for a in ("trans", "occ", "gauss_occ", "sum_x", "sum_xx")]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, default=1_000_000)
+    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--shard-frames", type=int, default=50_000)
+    ap.add_argument("--out", default=os.path.join(ROOT, "out", "bench_cluster"))
+    args = ap.parse_args(argv)
+    use_threads(1)
+    ms, utts = build(args.out, args.frames, args.shard_frames)
+    n_frames = sum(u.n_frames for u in utts)
+    shards = partition(utts, args.shard_frames)
+    print(f"{len(utts)} utterances, {n_frames} frames, {ms.options.vec_size} dims "
+          f"{ms.options.cov_kind}, {len(shards)} shards of >= {args.shard_frames} frames; "
+          f"load average {os.getloadavg()[0]:.2f} at start", flush=True)
+    model_bytes = len(pickle.dumps(ms))
+    task_bytes = sum(len(pickle.dumps(s)) for s in shards)
+
+    rows = []
+    rss0 = _status_kb("VmRSS")
+    _reset_peak()
+    ref, seconds = iteration(ms, utts, None, args.shard_frames)
+    client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
+    acc_bytes = len(pickle.dumps(ref))
+    rows.append(("in process", seconds, client_mb, "-", 0))
+    base = seconds
+    for n in [int(w) for w in args.workers.split(",") if w]:
+        t0 = time.perf_counter()
+        with DaskEngine(workers=n, timeout=60) as engine:
+            start_up = time.perf_counter() - t0
+            rss0 = _status_kb("VmRSS")
+            _reset_peak()
+            acc, seconds = iteration(ms, utts, engine, args.shard_frames)
+            client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
+            peaks = engine._client.run(_worker_peak_mb)
+        if _bits(acc) != _bits(ref):
+            raise SystemExit(f"{n} workers: the accumulators differ from in process")
+        sent = n * model_bytes + task_bytes + len(shards) * acc_bytes
+        rows.append((f"{n} worker{'s' if n > 1 else ''} (start-up {start_up:.1f} s)", seconds,
+                     client_mb, " / ".join(f"{v:.0f}" for v in peaks.values()), sent))
+    print(f"\n| engine | s / iteration | frames/s | vs in process | client growth MB "
+          f"| worker peak MB | bytes sent |")
+    print("|---|---|---|---|---|---|---|")
+    for name, seconds, client_mb, workers, sent in rows:
+        print(f"| {name} | {seconds:.1f} | {n_frames / seconds:,.0f} | {base / seconds:.2f}x "
+              f"| {client_mb:.0f} | {workers} | {sent / 1e6:.1f} MB |")
+    per_core = n_frames / base
+    print(f"\nbit-identical accumulators on every engine; load average "
+          f"{os.getloadavg()[0]:.2f} at the end")
+    hours100 = 100 * 3600 * FPS
+    print(f"100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration at the measured "
+          f"{per_core:,.0f} frames/s per core, with the measured 2-worker efficiency "
+          f"{(base / rows[-1][1]) / 2:.2f}:")
+    eff = (base / rows[-1][1]) / 2
+    for cores in (1, 8, 64):
+        t = hours100 / (per_core * (cores * eff if cores > 1 else 1))
+        print(f"  {cores:2d} cores: {t / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
