@@ -67,8 +67,27 @@ def _echo(text):
 @click.option("--iterations", type=click.IntRange(0, 100), default=None,
               help="HERest iterations (3).")
 @click.option("--force", is_flag=True, help="Rerun every stage.")
-def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, force):
-    """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest)."""
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Run HInit/HRest (one task per model) and HERest's shards on a local "
+                   "Dask cluster of this many worker processes (needs gaitkit[cluster]).")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Run them on an existing Dask cluster instead "
+                   "(default: $GAITKIT_SCHEDULER when set).")
+@click.option("--ship-data", is_flag=True,
+              help="Send the parameter files with HERest's shard tasks instead of letting "
+                   "the workers read them from the corpus path.")
+@click.option("--shard-frames", type=click.IntRange(1, None), default=50_000, show_default=True,
+              help="Frames per HERest shard (the partition depends on the corpus only).")
+def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, force,
+          workers, scheduler, ship_data, shard_frames):
+    """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest).
+
+    The model is the same, byte for byte, in process, with --workers N or on
+    a remote --scheduler.
+
+    Example: gaitkit train out/corpus -o out/models --workers 2
+    """
+    from gaitkit.recipe.cluster import open_engine
     from gaitkit.recipe.train import train_models
 
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
@@ -83,11 +102,15 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
         bar.step(done - last[0])
         last[0] = done
     try:
-        report = train_models(corpus_dir, model_dir, config, force=force, progress=progress)
+        with open_engine(workers, scheduler) as engine:
+            report = train_models(corpus_dir, model_dir, config, force=force,
+                                  progress=progress, engine=engine, ship_data=ship_data,
+                                  shard_frames=shard_frames)
     finally:
         bar.close()
     ran = [k for k, v in report["stages"].items() if v != "skipped"]
-    _echo(f"gaitkit train: {model_dir}/hmmdefs ({report['backend']} backend; "
+    _echo(f"gaitkit train: {model_dir}/hmmdefs ({report['backend']} backend, "
+          f"{report['engine']}; "
           f"{len(ran)} stage(s) run, {len(report['stages']) - len(ran)} unchanged)"
           + (f"; HERest average log prob per frame {report['log_prob_per_frame']:.4f}"
              if "log_prob_per_frame" in report else ""))

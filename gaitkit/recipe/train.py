@@ -21,6 +21,7 @@ whose outputs exist.
 """
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
@@ -38,6 +39,7 @@ from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.htk import hhed
 from gaitkit.htk.args import beam_triple
 from gaitkit.htk.hhed import HHEdOptions
+from gaitkit.recipe.cluster import InProcessEngine
 from gaitkit.recipe.config import config_digest, load_config
 from gaitkit.synth import hmgens
 from gaitkit.synth.hmgens import HMGenSOptions
@@ -46,6 +48,7 @@ from gaitkit.train.hcompv import HCompVOptions
 from gaitkit.train.herest import HERestOptions
 from gaitkit.train.hinit import HInitOptions
 from gaitkit.train.hrest import HRestOptions
+from gaitkit.train.shards import DEFAULT_SHARD_FRAMES, sharded_e_step
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES",
            "GAITKIT_TOOLS", "run_htk_command"]
@@ -119,12 +122,19 @@ class Backend:
     tools : sequence of str
         The tools the caller will run; with ``"htk"`` each must be found
         now, so a missing HTK is reported before any work is done.
+    e_step : callable, optional
+        The gaitkit backend's HERest E-step (see :func:`gaitkit.train.herest.run`).
     """
 
-    def __init__(self, name="gaitkit", tools=("hcompv", "hinit", "hrest", "hhed", "herest")):
+    def __init__(self, name="gaitkit", tools=("hcompv", "hinit", "hrest", "hhed", "herest"),
+                 *, e_step=None):
         if name not in ("gaitkit", "htk"):
             raise UsageError(f"unknown backend {name!r} (choose gaitkit or htk)")
         self.name = name
+        self.runners = dict(GAITKIT_TOOLS)
+        if e_step is not None:
+            # HERest's E-step elsewhere (fixed shards on an engine)
+            self.runners[HERestOptions] = functools.partial(herest.run, e_step=e_step)
         if name == "htk":
             for tool in tools:
                 find_htk_tool(tool)
@@ -144,7 +154,7 @@ class Backend:
         if self.name == "htk":
             run_htk_command(options.TOOL.lower(), options.to_argv(), log_path)
             return
-        runner = GAITKIT_TOOLS.get(type(options))
+        runner = self.runners.get(type(options))
         if runner is None:
             raise UsageError(f"gaitkit has no mirror taking {type(options).__name__}")
         out = io.StringIO()
@@ -245,9 +255,9 @@ class _Stages:
             return False
         return old.get("key") == key and all(os.path.exists(o) for o in outputs)
 
-    def mark(self, stage, key, seconds):
+    def mark(self, stage, key, seconds, engine="in process"):
         with atomic_write(os.path.join(self.dir, stage + ".json"), "w") as f:
-            json.dump({"key": key, "seconds": round(seconds, 3)}, f)
+            json.dump({"key": key, "seconds": round(seconds, 3), "engine": engine}, f)
 
 
 def _train_stats(corpus_dir, manifest, files):
@@ -264,7 +274,24 @@ def _train_stats(corpus_dir, manifest, files):
             "std": np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)).tolist()}
 
 
-def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=None) -> dict:
+def _run_model_jobs(backend_name, jobs):
+    """One task of the HInit/HRest stage: a model's pending tool runs, in order.
+
+    Returns the seconds each took.  Runs on an engine's worker, which reads
+    and writes the model folder's paths (visible to every worker, as
+    HTK's tools need them).
+    """
+    backend = Backend(backend_name, tools=())
+    seconds = []
+    for options, log in jobs:
+        t0 = time.perf_counter()
+        backend.run(options, log)
+        seconds.append(time.perf_counter() - t0)
+    return seconds
+
+
+def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=None,
+                 engine=None, ship_data=False, shard_frames=DEFAULT_SHARD_FRAMES) -> dict:
     """Train the step models of a prepared corpus (module doc for the layout).
 
     Parameters
@@ -279,6 +306,15 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         Rerun every stage.
     progress : callable, optional
         ``progress(stage, done, total)`` after each stage.
+    engine : optional
+        Where the HInit/HRest tasks (one per model) and HERest's E-step
+        shards run (:func:`gaitkit.recipe.cluster.open_engine`); default in
+        this process.  Every engine writes the same models.
+    ship_data : bool
+        Send the parameter files' bytes with HERest's shard tasks instead of
+        letting the workers read them.
+    shard_frames : int
+        HERest's shard size (:mod:`gaitkit.train.shards`).
 
     Returns
     -------
@@ -299,7 +335,9 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     if not train:
         raise UsageError(f"{corpus_dir}: the corpus has no training takes")
     labels = manifest["labels"]
-    backend = Backend(tc["backend"])
+    engine = engine or InProcessEngine()
+    backend = Backend(tc["backend"], e_step=functools.partial(
+        sharded_e_step, engine=engine, shard_frames=shard_frames, ship_data=ship_data))
     os.makedirs(model_dir, exist_ok=True)
     stages = _Stages(model_dir, force)
     j = lambda *p: os.path.join(model_dir, *p)                       # noqa: E731
@@ -322,7 +360,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     # every tool echoes its command line and configuration into its log (-A -D -T 1)
     std = dict(echo_command=True, show_config=True, trace=1)
     common = dict(std, configs=(cfg,))
-    report = {"backend": backend.name, "stages": {}}
+    report = {"backend": backend.name, "engine": engine.describe(), "stages": {}}
     n_iter = int(tc["herest_iterations"])
     total = 3 + 2 * len(labels) + n_iter         # proto, HCompV, HInit+HRest each, HHEd, HERest
     done = [0]
@@ -342,11 +380,14 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
             if missing:
                 raise GaitkitError(f"{options.TOOL} did not write {missing[0]}; see {log}")
             seconds = time.perf_counter() - t0
-            stages.mark(name, key, seconds)
+            stages.mark(name, key, seconds, engine.describe())
             report["stages"][name] = round(seconds, 3)
         done[0] += 1
         if progress:
             progress(name, done[0], total)
+
+    def stage_key(name, options, inputs):
+        return stages.key(name, [backend.name] + options.to_argv(), inputs)
 
     # proto
     proto = j("proto")
@@ -375,17 +416,48 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     # HInit, HRest per model
     for d in ("hinit", "hrest"):
         os.makedirs(j(d), exist_ok=True)
+    # one task per model: its HInit and HRest, skipped where unchanged
+    runs, tasks = {}, []
     for m in labels:
-        stage(f"hinit-{m}", HInitOptions(**common, max_iter=int(tc["hinit_iterations"]),
-                                         epsilon=float(tc["epsilon"]), scripts=(scp,),
-                                         mlfs=(mlf,), macro_files=(macros,), segment_label=m,
-                                         output_name=m, out_dir=j("hinit"), model=proto),
-              params + [mlf, macros, proto], [j("hinit", m)], j("hinit", m + ".log"))
-        stage(f"hrest-{m}", HRestOptions(**common, max_iter=int(tc["hrest_iterations"]),
-                                         epsilon=float(tc["epsilon"]), scripts=(scp,),
-                                         mlfs=(mlf,), macro_files=(macros,), segment_label=m,
-                                         out_dir=j("hrest"), model=j("hinit", m)),
-              params + [mlf, macros, j("hinit", m)], [j("hrest", m)], j("hrest", m + ".log"))
+        hinit_stage = (f"hinit-{m}",
+                       HInitOptions(**common, max_iter=int(tc["hinit_iterations"]),
+                                    epsilon=float(tc["epsilon"]), scripts=(scp,), mlfs=(mlf,),
+                                    macro_files=(macros,), segment_label=m, output_name=m,
+                                    out_dir=j("hinit"), model=proto),
+                       params + [mlf, macros, proto], [j("hinit", m)], j("hinit", m + ".log"))
+        hrest_stage = (f"hrest-{m}",
+                       HRestOptions(**common, max_iter=int(tc["hrest_iterations"]),
+                                    epsilon=float(tc["epsilon"]), scripts=(scp,), mlfs=(mlf,),
+                                    macro_files=(macros,), segment_label=m, out_dir=j("hrest"),
+                                    model=j("hinit", m)),
+                       params + [mlf, macros, j("hinit", m)], [j("hrest", m)],
+                       j("hrest", m + ".log"))
+        todo = []
+        for name, options, inputs, outputs, _ in (hinit_stage, hrest_stage):
+            # a rerun HInit changes HRest's input: rerun HRest too
+            if todo or not stages.done(name, stage_key(name, options, inputs), outputs):
+                todo.append(name)
+        runs[m] = [st for st in (hinit_stage, hrest_stage) if st[0] in todo]
+        if runs[m]:
+            tasks.append([(options, log) for _, options, _, _, log in runs[m]])
+    seconds = iter(engine.map(functools.partial(_run_model_jobs, backend.name), tasks,
+                              label="HInit/HRest"))
+    for m in labels:
+        took = next(seconds) if runs[m] else []
+        ran = {st[0]: (st, t) for st, t in zip(runs[m], took)}
+        for name in (f"hinit-{m}", f"hrest-{m}"):
+            if name in ran:
+                (_, options, inputs, outputs, log), t = ran[name]
+                missing = [o for o in outputs if not os.path.exists(o)]
+                if missing:
+                    raise GaitkitError(f"{options.TOOL} did not write {missing[0]}; see {log}")
+                stages.mark(name, stage_key(name, options, inputs), t, engine.describe())
+                report["stages"][name] = round(t, 3)
+            else:
+                report["stages"][name] = "skipped"
+            done[0] += 1
+            if progress:
+                progress(name, done[0], total)
     # HHEd merge
     os.makedirs(j("hmm0"), exist_ok=True)
     stage("hmm0", HHEdOptions(**std, macro_files=(macros, *(j("hrest", m) for m in labels)),

@@ -314,8 +314,8 @@ def _merged_accumulators(options, sess, ms):
     return acc
 
 
-def _collected(options, sess, ms):
-    """The E-step over the data files (:func:`collect`), with HERest's trace."""
+def _collected(options, sess, ms, e_step=None):
+    """The E-step over the data files (:func:`collect`, or `e_step`), with HERest's trace."""
     entries = data_files(options.scripts, options.data_files)
     if not entries:
         raise UsageError("HERest: no data files (-S or arguments)")
@@ -348,11 +348,25 @@ def _collected(options, sess, ms):
             warnings.warn(f"HERest: {entry.logical}: no path through the labels; "
                           "file skipped", GaitkitWarning, stacklevel=2)
 
+    if e_step is not None:
+        items = []
+        for entry in entries:
+            names = [lab.name for lab in labels.transcription(entry).labels]
+            missing = sorted({n for n in names if n not in ms})
+            if missing:
+                raise GaitkitError(f"HERest: {entry.logical}: label(s) {', '.join(missing)} "
+                                   "have no model")
+            items.append((entry.logical, entry.physical, names, entry.start, entry.end))
+        acc, results = e_step(ms, items, beam=options.beam, min_log_fwd=options.min_log_fwd,
+                              min_log_occ=-options.min_log_fwd)
+        for entry, res in zip(entries, results):
+            on_utterance(entry, res)
+        return acc
     return collect(ms, utterances(), beam=options.beam, min_log_fwd=options.min_log_fwd,
                    min_log_occ=-options.min_log_fwd, on_utterance=on_utterance)
 
 
-def run(options: HERestOptions, out=None) -> int:
+def run(options: HERestOptions, out=None, *, e_step=None) -> int:
     """Run HERest: embedded re-estimation of the model set (or one ``-p`` shard).
 
     Parameters
@@ -360,6 +374,13 @@ def run(options: HERestOptions, out=None) -> int:
     options : HERestOptions
     out : file, optional
         Where the trace goes (standard output).
+    e_step : callable, optional
+        ``e_step(model_set, items, beam=, min_log_fwd=, min_log_occ=)`` returning
+        ``(Accumulators, [UtteranceResult per item])``, where each item is
+        ``(logical, physical, model names, start, end)``: the E-step run
+        elsewhere (e.g. over fixed shards on a cluster,
+        :func:`gaitkit.train.shards.sharded_e_step`).  Default: :func:`collect`
+        over the list, in this process.
 
     Returns
     -------
@@ -403,7 +424,7 @@ def run(options: HERestOptions, out=None) -> int:
     if options.parallel == 0:
         acc = _merged_accumulators(options, sess, ms)
     else:
-        acc = _collected(options, sess, ms)
+        acc = _collected(options, sess, ms, e_step)
         if options.parallel is not None:
             target = os.path.join(out_dir or ".", f"HER{options.parallel}.acc")
             acc.save(target)

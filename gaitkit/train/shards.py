@@ -20,12 +20,13 @@ The in-process path goes through the same shards, so ``--workers``,
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaitkit.blas import limit_threads
+from gaitkit.blas import current_threads, limit_threads
 from gaitkit.errors import GaitkitError, HTKFormatError
 from gaitkit.htk.param import parse_param, read_header, read_param
 from gaitkit.htk.script import select_frames
@@ -33,7 +34,8 @@ from gaitkit.train.herest import MIN_LOG_FWD, MIN_LOG_OCC, UtteranceResult, coll
 from gaitkit.train.stats import Accumulators
 
 __all__ = ["Utterance", "ShardResult", "DEFAULT_SHARD_FRAMES", "partition", "utterances_of",
-           "load_frames", "collect_shard", "reduce_in_order", "collect_sharded"]
+           "load_frames", "collect_shard", "reduce_in_order", "collect_sharded",
+           "sharded_e_step"]
 
 #: Frames per shard when nothing else is asked for: a few seconds of work
 #: per task at 189 dimensions, full covariance (75 MB of frames).  A corpus
@@ -156,7 +158,8 @@ def collect_shard(model_set, shard, index=0, *, beam=None, min_log_fwd=MIN_LOG_F
     beam, min_log_fwd, min_log_occ
         As for :func:`gaitkit.train.herest.accumulate_utterance`.
     threads : int, optional
-        The BLAS thread limit while collecting (:func:`gaitkit.blas.limit_threads`).
+        The BLAS thread limit while collecting (:func:`gaitkit.blas.limit_threads`);
+        None leaves the process's limit as it is.
     load : callable(Utterance) -> ndarray
         How an utterance's frames are read.
 
@@ -176,7 +179,7 @@ def collect_shard(model_set, shard, index=0, *, beam=None, min_log_fwd=MIN_LOG_F
             yield utt.key, frames, utt.names
 
     results = []
-    with limit_threads(threads):
+    with (limit_threads(threads) if threads is not None else contextlib.nullcontext()):
         # HERest's own E-step: a one-shard partition is exactly its result
         acc = collect(model_set, frames_of_shard(), beam=beam, min_log_fwd=min_log_fwd,
                       min_log_occ=min_log_occ,
@@ -223,7 +226,8 @@ def collect_sharded(model_set, utterances, engine=None, *, shard_frames=DEFAULT_
         process, one shard after another, when None.
     shard_frames : int
     threads : int, optional
-        BLAS threads per shard task.
+        BLAS threads per shard task; default: on an engine, this process's
+        limit (so workers sum as the client would), here, unchanged.
     progress : callable(done, total), optional
     **options
         ``beam``, ``min_log_fwd``, ``min_log_occ``.
@@ -241,6 +245,7 @@ def collect_sharded(model_set, utterances, engine=None, *, shard_frames=DEFAULT_
             if progress is not None:
                 progress(k + 1, len(tasks))
     else:
+        threads = current_threads() if threads is None else threads
         parts = engine.map(_shard_task, tasks, shared=(model_set, threads, options),
                            label="HERest shards", progress=progress)
     return reduce_in_order(model_set, parts)
@@ -249,3 +254,29 @@ def collect_sharded(model_set, utterances, engine=None, *, shard_frames=DEFAULT_
 def _shard_task(model_set, threads, options, task):
     index, shard = task
     return collect_shard(model_set, shard, index, threads=threads, **options)
+
+
+def sharded_e_step(model_set, items, *, engine=None, shard_frames=DEFAULT_SHARD_FRAMES,
+                   ship_data=False, threads=None, progress=None, **options):
+    """HERest's E-step over fixed shards, in the form :func:`gaitkit.train.herest.run` takes.
+
+    Parameters
+    ----------
+    model_set : ModelSet
+    items : sequence of (logical, physical, names, start, end)
+    engine, shard_frames, threads, progress
+        As for :func:`collect_sharded`.
+    ship_data : bool
+        Send each file's bytes with its task instead of letting the
+        worker read the path.
+    **options
+        ``beam``, ``min_log_fwd``, ``min_log_occ``.
+
+    Returns
+    -------
+    (Accumulators, list of UtteranceResult)
+    """
+    utts = utterances_of(items, ship_data=ship_data)
+    return collect_sharded(model_set, utts, engine, shard_frames=shard_frames,
+                           threads=threads, progress=progress, **options)
+

@@ -135,9 +135,86 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def test_scheduler_and_worker_started_with_the_dask_command(chain, reference, tmp_path):
-    """A real cluster: ``dask scheduler`` and ``dask worker`` as separate processes."""
-    ms, entries = chain
+# ------------------------------------------------------------ the recipe's train step
+
+@pytest.fixture(scope="module")
+def tiny_corpus(tmp_path_factory):
+    from tiny_recipe import prepare_tiny
+    corpus = tmp_path_factory.mktemp("cluster") / "corpus"
+    prepare_tiny(corpus)
+    return corpus
+
+
+def _train(corpus, model_dir, **kw):
+    import warnings
+
+    from gaitkit.errors import GaitkitWarning
+    from gaitkit.recipe.train import train_models
+    from tiny_recipe import train_config
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)   # tiny corpus: regularised states
+        return train_models(corpus, model_dir, train_config(herest_iterations=2),
+                            shard_frames=400, **kw)
+
+
+@pytest.fixture(scope="module")
+def in_process_model(tiny_corpus, tmp_path_factory):
+    model_dir = tmp_path_factory.mktemp("cluster") / "in-process"
+    report = _train(tiny_corpus, model_dir)
+    assert report["engine"] == "in process"
+    return (model_dir / "hmmdefs").read_bytes()
+
+
+def test_train_on_two_workers_writes_the_in_process_hmmdefs(tiny_corpus, in_process_model,
+                                                            local2, tmp_path):
+    report = _train(tiny_corpus, tmp_path / "m", engine=local2)
+    assert (tmp_path / "m" / "hmmdefs").read_bytes() == in_process_model
+    assert report["engine"] == "dask LocalCluster of 2 worker processes"
+    stamp = (tmp_path / "m" / ".stamps" / "hmm2.json").read_text()
+    assert "dask LocalCluster of 2 worker processes" in stamp
+
+
+def test_train_with_shipped_data_writes_the_same_hmmdefs(tiny_corpus, in_process_model, local2,
+                                                         tmp_path):
+    _train(tiny_corpus, tmp_path / "m", engine=local2, ship_data=True)
+    assert (tmp_path / "m" / "hmmdefs").read_bytes() == in_process_model
+
+
+def test_train_command_on_a_local_cluster(tiny_corpus, in_process_model, tmp_path):
+    from click.testing import CliRunner
+
+    from gaitkit.cli.main import cli
+    from tiny_recipe import TRAIN_OVERRIDES
+    recipe = tmp_path / "recipe.toml"
+    tr = dict(TRAIN_OVERRIDES["train"], herest_iterations=2)
+    recipe.write_text("[train]\n" + "".join(f"{k} = {v}\n" for k, v in tr.items()))
+    result = CliRunner().invoke(cli, ["-q", "train", str(tiny_corpus), "-o", str(tmp_path / "m"),
+                                      "--config", str(recipe), "--workers", "1",
+                                      "--shard-frames", "400"])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "m" / "hmmdefs").read_bytes() == in_process_model
+
+
+def test_train_command_names_an_unreachable_scheduler(tiny_corpus, tmp_path):
+    from click.testing import CliRunner
+
+    from gaitkit.cli.main import cli
+    port = _free_port()
+    result = CliRunner().invoke(cli, ["train", str(tiny_corpus), "-o", str(tmp_path / "m"),
+                                      "--scheduler", f"tcp://127.0.0.1:{port}"])
+    assert result.exit_code == 1
+    assert f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in result.output
+    assert not (tmp_path / "m" / "hmmdefs").exists()
+
+
+def test_train_through_a_scheduler_and_worker_started_with_the_dask_command(
+        tiny_corpus, in_process_model, tmp_path):
+    """A real cluster: ``dask scheduler`` and ``dask worker`` as separate processes,
+    used by ``gaitkit train --scheduler``."""
+    from click.testing import CliRunner
+
+    from gaitkit.cli.main import cli
+    from tiny_recipe import TRAIN_OVERRIDES
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     dask_cmd = [sys.executable, "-m", "dask"]        # the `dask` command of the extra
@@ -153,8 +230,14 @@ def test_scheduler_and_worker_started_with_the_dask_command(chain, reference, tm
             stdout=logs, stderr=subprocess.STDOUT, env=env))
         with DaskEngine(scheduler=address, timeout=30) as engine:
             engine._client.wait_for_workers(1, timeout=60)
-            acc, _ = collect_sharded(ms, utterances_of(entries), engine, shard_frames=SHARD)
-        assert _bits(acc) == _bits(reference)
+        recipe = tmp_path / "recipe.toml"
+        tr = dict(TRAIN_OVERRIDES["train"], herest_iterations=2)
+        recipe.write_text("[train]\n" + "".join(f"{k} = {v}\n" for k, v in tr.items()))
+        result = CliRunner().invoke(cli, ["-q", "train", str(tiny_corpus), "-o",
+                                          str(tmp_path / "m"), "--config", str(recipe),
+                                          "--scheduler", address, "--shard-frames", "400"])
+        assert result.exit_code == 0, result.output
+        assert (tmp_path / "m" / "hmmdefs").read_bytes() == in_process_model
     finally:
         for p in reversed(procs):
             p.terminate()
