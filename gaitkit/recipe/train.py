@@ -15,13 +15,15 @@ The model folder::
     models.list, manifest.json (the corpus'), train_stats.json, recipe.json
     work/train.scp        the training files (absolute paths)
 
-Each stage records what it was run with (``.stamps/<stage>.json``); a rerun
-skips a stage whose command, settings and input files are unchanged and
-whose outputs exist.
+Each stage records what it was run with (``.stamps/<stage>.json``): its
+command, settings and the SHA-256 of its input files (parameter files,
+labels, the models it starts from).  A rerun skips a stage whose record
+is unchanged and whose outputs exist, whatever the files' times.
 """
 from __future__ import annotations
 
 import functools
+import hashlib
 import io
 import json
 import os
@@ -223,26 +225,47 @@ def write_proto(path, vec_size: int, parm_kind: str, n_emitting: int = 5,
         f.write("\n".join(lines) + "\n")
 
 
-def _file_digest(paths):
+def _file_digest(paths, cache=None):
+    """What a stage's input files hold: per file its name and the SHA-256 of its bytes.
+
+    Content, not place or time: a corpus prepared again into byte-identical
+    files (new mtimes), or moved, keeps its models.  A missing file is
+    ``(name, None)``.  `cache` (a dict) keeps the digests of one run, keyed
+    by path, size, mtime and inode, so the parameter files that every HInit,
+    HRest and HERest stage reads are hashed once.
+    """
     parts = []
     for p in paths:
+        name = os.path.basename(p)
         try:
             st = os.stat(p)
-            parts.append((os.path.abspath(p), st.st_size, st.st_mtime_ns))
         except FileNotFoundError:
-            parts.append((os.path.abspath(p), None, None))
+            parts.append((name, None))
+            continue
+        seen = (os.path.abspath(p), st.st_size, st.st_mtime_ns, st.st_ino)
+        digest = cache.get(seen) if cache is not None else None
+        if digest is None:
+            h = hashlib.sha256()
+            with open(p, "rb") as f:
+                for block in iter(lambda: f.read(1 << 20), b""):
+                    h.update(block)
+            digest = h.hexdigest()
+            if cache is not None:
+                cache[seen] = digest
+        parts.append((name, digest))
     return parts
 
 
 class _Stages:
-    """Skip stages whose inputs and settings are unchanged."""
+    """Skip stages whose inputs (by content) and settings are unchanged."""
 
     def __init__(self, model_dir, force=False):
         self.dir = os.path.join(model_dir, ".stamps")
         self.force = force
+        self._digests = {}
 
     def key(self, stage, argv, inputs):
-        return config_digest(stage, argv, _file_digest(inputs))
+        return config_digest(stage, argv, _file_digest(inputs, self._digests))
 
     def done(self, stage, key, outputs):
         if self.force:
