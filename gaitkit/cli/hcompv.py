@@ -5,6 +5,11 @@ Usage: ``gaitkit hcompv [options] hmm dataFiles...``.  Switches as HCompV:
 variances), ``-l s`` use only the segments with this label (with ``-I`` /
 ``-L`` / ``-X``), ``-m`` update the means too, ``-o s`` output model name,
 ``-B``, ``-H``, ``-M`` and the standard ``-A -C -D -S -T``.
+
+\b
+Example:
+gaitkit hcompv -C corpus/config/train.cfg -f 0.01 -m -S corpus/lists/train.scp -M
+    models/hcompv models/proto
 """
 from __future__ import annotations
 

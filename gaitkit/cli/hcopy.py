@@ -14,6 +14,10 @@ gaitkit hcopy [-s t] [-e t] [-t n] [-A] [-D] [-T N] [-C cf ...] [-S scp ...]
 Times are in 100 ns.  Reads SOURCEKIND, TARGETKIND, DELTAWINDOW, ACCWINDOW,
 THIRDWINDOW, SIMPLEDIFFS, SAVECOMPRESSED, SAVEWITHCRC (default T),
 NATURALREADORDER, NATURALWRITEORDER from the -C files.
+
+\b
+Example:
+gaitkit hcopy -C hcopy_D_A.cfg walk_normal_001.htk walk_normal_001_D_A.htk
 """
 
 

@@ -10,6 +10,11 @@ minimum variance (also turns variance flooring on), ``-w f`` (accepted;
 single-Gaussian states have no weights), ``-B`` binary output, ``-H``
 model files, ``-I`` MLFs, ``-L`` label directory, ``-X`` label extension,
 ``-M`` output directory, and the standard ``-A -C -D -S -T``.
+
+\b
+Example:
+gaitkit herest -C corpus/config/train.cfg -S corpus/lists/train.scp -I
+    corpus/labels/steps.mlf -H models/hmm0/hmmdefs -M models/hmm1 models/models.list
 """
 from __future__ import annotations
 

@@ -19,6 +19,11 @@ Usage: gaitkit hhed [options] edCmdFile hmmList
 With an empty edit script the MMFs are merged and saved exactly as
 HHEd does.  Edit commands: MU (mixture splitting, e.g.
 "MU 2 {*.state[2-4].mix}"); the others (TI, CL, TB, ...) are refused.
+
+\b
+Example:
+gaitkit hhed -H models/hcompv/macros -H models/hrest/L -H models/hrest/R
+    -w models/hmm0/hmmdefs empty.hed models/models.list
 """
 
 

@@ -22,6 +22,11 @@ reported with its ``lambda`` and a ``GaitkitWarning`` (HTK stops with an
 error instead).  With ``-n`` (or without ``v`` in ``-u``) the loaded
 covariances are used as they are, and one that is not positive definite
 stops the run with an error naming the model, state and file.
+
+\b
+Example:
+gaitkit hinit -C corpus/config/train.cfg -S corpus/lists/train.scp -I
+    corpus/labels/steps.mlf -H models/hcompv/macros -l L -o L -M models/hinit models/proto
 """
 from __future__ import annotations
 

@@ -11,6 +11,10 @@ DOC = """HList: print HTK parameter files, as HTK's HList does.
 \b
 gaitkit hlist [-h] [-t] [-o] [-r] [-z] [-s N] [-e N] [-i N] [-n N]
               [-A] [-D] [-T N] [-C cf ...] [-S scp ...] file ...
+
+\b
+Example:
+gaitkit hlist -h -e 4 corpus/param/walk_normal_001.htk
 """
 
 

@@ -19,6 +19,11 @@ Configuration (``-C``): ``PDFSTRSIZE``, ``PDFSTRORDER``, ``PDFSTREXT``,
 gaitkit extension: with neither ``-s`` nor ``-N`` the state durations are
 the expected durations of the transition matrices (``1 / (1 - a_ii)``) and
 the positional arguments are ``hmmList labFiles...``.
+
+\b
+Example:
+gaitkit hmgens -C hmgens.cfg -s -c 0 -H models/hmmdefs -I states.mlf -M gen
+    models/models.list walk_normal_002
 """
 from __future__ import annotations
 

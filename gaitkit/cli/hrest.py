@@ -8,6 +8,11 @@ it), ``-g f`` (HTS) write a state-duration model (one state, one
 one-dimensional stream per emitting state: mean and variance of its
 duration in frames), ``-B``, ``-H``, ``-I``, ``-L``, ``-X``, ``-M`` and
 the standard ``-A -C -D -S -T``.
+
+\b
+Example:
+gaitkit hrest -C corpus/config/train.cfg -S corpus/lists/train.scp -I
+    corpus/labels/steps.mlf -H models/hcompv/macros -l L -M models/hrest models/hinit/L
 """
 from __future__ import annotations
 

@@ -13,6 +13,10 @@ Switches: ``-I mlf`` (repeatable), ``-L dir``, ``-X ext`` (``lab``),
 ``-t`` (aligned transcriptions of files with errors), ``-z s`` (null class
 name, ``???``), ``-a s`` / ``-b s`` (the SENT / WORD names), and the
 standard ``-A -C -D -S -T -V``.
+
+\b
+Example:
+gaitkit hresults -I corpus/labels/test_ref.mlf models/models.list steps.mlf
 """
 from __future__ import annotations
 

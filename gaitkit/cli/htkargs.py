@@ -7,19 +7,33 @@ command that hands its raw arguments to the tool's options
 """
 from __future__ import annotations
 
+import re
+
 import click
 
 from gaitkit.errors import UsageError
 
-__all__ = ["htk_command"]
+__all__ = ["htk_command", "plain_help"]
+
+#: reST roles and literals of the module docstrings the mirrors' help is made of
+_ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|exc|obj):`~?([^`]*)`")
+_LITERAL = re.compile(r"``([^`]*)``")
+
+
+def plain_help(doc: str) -> str:
+    """`doc` (a module docstring, reST) as ``--help`` text: roles and
+    literals become their plain words."""
+    return _LITERAL.sub(r"\1", _ROLE.sub(r"\1", doc))
 
 
 def htk_command(name: str, tool: str, doc: str):
     """Decorate ``f(argv: list[str])`` into a click command taking raw HTK arguments.
 
     ``-h`` is left to the tool (HList's header switch); ``--help`` prints
-    `doc`.
+    `doc` (its reST markup removed, :func:`plain_help`).
     """
+    doc = plain_help(doc)
+
     def wrap(func):
         @click.command(name, help=doc, add_help_option=False,
                        context_settings={"ignore_unknown_options": True,

@@ -15,6 +15,11 @@ Output is HVite's: entries named after the data files with the extension
 replaced (``"param/USER_D_A/<take>.rec"``), lines ``start end label
 score``; with ``-f`` one line per state (``L[2]``) with the word on the
 first state of each word.
+
+\b
+Example:
+gaitkit hvite -H models/hmmdefs -S corpus/lists/test.scp -i steps.mlf -w wdnet
+    corpus/lists/dict models/models.list
 """
 from __future__ import annotations
 

@@ -15,6 +15,7 @@ import sys
 
 import click
 
+from gaitkit.cli.errors import PrefixedErrors
 from gaitkit.errors import GaitkitError
 
 __all__ = ["cli", "COMMANDS"]
@@ -72,7 +73,7 @@ class LazyGroup(click.Group):
         return getattr(module, attr)
 
 
-class _Cli(LazyGroup):
+class _Cli(PrefixedErrors, LazyGroup):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
