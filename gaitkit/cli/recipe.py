@@ -18,6 +18,13 @@ _config_option = click.option(
     help="Recipe file (TOML); see recipes/gait-reconstruction/config.toml.")
 
 
+def _recipe_default(section, key):
+    """A recipe setting's default, as ``--help`` shows it (``[default: ...]``)."""
+    from gaitkit.recipe.config import default_config
+    value = default_config()[section][key]
+    return f"{value}, the recipe's [{section}] {key}"
+
+
 def _config(config_path, **sections):
     from gaitkit.recipe.config import load_config
     return load_config(config_path, overrides=sections)
@@ -48,6 +55,13 @@ class _Bar:
             self.bar = None
 
 
+def _renamed(value, old, new):
+    """An option's value, warning once that its name `old` is now `new`."""
+    if value is not None:
+        click.echo(f"gaitkit: warning: {old} is deprecated; use {new}", err=True)
+    return value
+
+
 def _echo(text):
     if not _quiet():
         click.echo(text)
@@ -60,19 +74,24 @@ def _echo(text):
               help="Model folder to create.")
 @_config_option
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default=None,
-              help="In-house mirrors (default) or HTK's own tools (PATH or $HTK_BIN).")
-@click.option("--covariance", type=click.Choice(["full", "diag"]), default=None)
+              show_default=_recipe_default("train", "backend"),
+              help="gaitkit's tool mirrors, or HTK's own tools (on PATH or in $HTK_BIN).")
+@click.option("--covariance", type=click.Choice(["full", "diag"]), default=None,
+              show_default=_recipe_default("train", "covariance"),
+              help="Covariance of the states' Gaussians: full matrices or diagonal.")
 @click.option("--states", type=click.IntRange(1, 50), default=None,
-              help="Emitting states per step model (5).")
+              show_default=_recipe_default("train", "states"),
+              help="Emitting states per step model.")
 @click.option("--iterations", type=click.IntRange(0, 100), default=None,
-              help="HERest iterations (3).")
+              show_default=_recipe_default("train", "herest_iterations"),
+              help="HERest iterations.")
 @click.option("--force", is_flag=True, help="Rerun every stage.")
 @click.option("--workers", type=click.IntRange(1, 4096), default=None,
               help="Run HInit/HRest (one task per model) and HERest's shards on a local "
                    "Dask cluster of this many worker processes (needs gaitkit[cluster]).")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
-              help="Run them on an existing Dask cluster instead "
-                   "(default: $GAITKIT_SCHEDULER when set).")
+              show_default="$GAITKIT_SCHEDULER when set",
+              help="Run them on an existing Dask cluster instead.")
 @click.option("--ship-data", is_flag=True,
               help="Send the parameter files with HERest's shard tasks instead of letting "
                    "the workers read them from the corpus path.")
@@ -83,7 +102,8 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
     """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest).
 
     The model is the same, byte for byte, in process, with --workers N or on
-    a remote --scheduler.
+    a remote --scheduler.  A stage whose settings and input files (by
+    content) are unchanged is skipped; --force reruns them all.
 
     Example: gaitkit train out/corpus -o out/models --workers 2
     """
@@ -122,15 +142,18 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
 @click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @_config_option
 @click.option("--strategy", type=click.Choice(["offline", "viterbi", "filter", "fixed-lag"]),
-              default=None, help="Offline HVite-style Viterbi, or an online strategy.")
+              default=None, show_default=_recipe_default("decode", "strategy"),
+              help="Offline HVite-style Viterbi, or an online strategy.")
 @click.option("--lag", type=click.IntRange(0, 1000), default=None,
+              show_default=_recipe_default("decode", "lag"),
               help="Frames of delay for fixed-lag.")
 @click.option("--mask", type=click.Choice(["input", "all"]), default="input", show_default=True,
-              help="Observed dimensions.")
+              help="Observed dimensions: the input statics, or every dimension.")
 @click.option("--split", type=click.Choice(["test", "train", "all"]), default="test",
-              show_default=True)
+              show_default=True, help="The corpus' takes to decode.")
 @click.option("--network", type=click.Choice(["alternating", "free-loop", "grammar"]),
-              default=None, help="Recognition network (the recipe's [decode] network).")
+              default=None, show_default=_recipe_default("decode", "network"),
+              help="Recognition network.")
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default="gaitkit",
               show_default=True, help="htk: HTK's HParse and HVite (offline, all dims).")
 @click.option("-i", "--mlf", "out_mlf", type=click.Path(dir_okay=False),
@@ -139,7 +162,14 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
               help="Write the figures as JSON.")
 def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, network, backend,
            out_mlf, json_path):
-    """Decode a corpus' takes and score them against their step labels."""
+    """Decode a corpus' takes and score them against their step labels.
+
+    Prints the state agreement (the frames whose decoded model and state are
+    those of the offline alignment on all dimensions) and HResults' %Corr
+    and Acc of the steps.
+
+    Example: gaitkit decode out/models out/corpus --strategy fixed-lag --lag 4
+    """
     from gaitkit.recipe.decode import decode_corpus
 
     config = _config(config_path)
@@ -152,7 +182,7 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
                            mask=mask, network=network or d["network"], out_mlf=out_mlf,
                            backend=backend)
     _echo(f"{strategy}{' L=' + str(lag) if strategy == 'fixed-lag' else ''} ({mask} dims, "
-          f"{len(result['takes'])} takes): frame agreement "
+          f"{len(result['takes'])} takes): state agreement with the offline alignment "
           f"{100 * result['frame_agreement']:.1f}%, steps %Corr={result['percent_correct']:.2f} "
           f"Acc={result['percent_accuracy']:.2f}"
           + (f", per frame median {result['median_us']:.1f} us, p99 {result['p99_us']:.1f} us"
@@ -172,18 +202,30 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
               help="An HTK label file (steps, or states as HVite -f writes them).")
 @click.option("--steps", default=None, help="Step names instead of a label file, e.g. LRLRLR.")
 @click.option("--mode", type=click.Choice(["batch", "reactive"]), default="batch",
-              show_default=True)
-@click.option("--past", type=click.IntRange(0, 10000), default=20, show_default=True)
-@click.option("--current", type=click.IntRange(1, 10000), default=1, show_default=True)
-@click.option("--future", type=click.IntRange(0, 10000), default=0, show_default=True)
+              show_default=True,
+              help="One MLPG over the whole label sequence (as HMGenS), or MAGE's "
+                   "reactive P/C/F state queue.")
+@click.option("--past", type=click.IntRange(0, 10000), default=20, show_default=True,
+              help="P: past state models in the reactive queue.")
+@click.option("--current", type=click.IntRange(1, 10000), default=1, show_default=True,
+              help="C: state models pushed per reactive iteration.")
+@click.option("--future", type=click.IntRange(0, 10000), default=0, show_default=True,
+              help="F: future state models of the reactive queue.")
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default="gaitkit",
               show_default=True, help="htk: HTS's HMGenS (batch mode).")
+@click.option("--covariance", "covariance", type=click.Choice(["full", "diag"]), default=None,
+              show_default="full in batch mode, diag in reactive mode",
+              help="MLPG precisions: the states' full blocks (as HMGenS) or the marginal "
+                   "variances (much faster).")
 @click.option("--mlpg", "covariance", type=click.Choice(["full", "diag"]), default=None,
-              help="MLPG precisions: the states' full blocks (as HMGenS; the batch default) "
-                   "or the marginal variances (the reactive default, much faster).")
+              hidden=True, help="Old name of --covariance.",
+              callback=lambda ctx, param, value: _renamed(value, "--mlpg", "--covariance"))
 def synthesise(model_dir, out_base, label_file, steps, mode, past, current, future, backend,
                covariance):
-    """Synthesise a whole-body walk from step labels (MLPG, batch or reactive)."""
+    """Synthesise a whole-body walk from step labels (MLPG, batch or reactive).
+
+    Example: gaitkit synthesise out/models --steps LRLRLR -o out/walk
+    """
     from gaitkit.recipe.synthesise import synthesise_labels
 
     if (label_file is None) == (steps is None):
@@ -292,8 +334,8 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
 
 # -------------------------------------------------------------------- evaluate
 @click.command("evaluate")
-@click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @click.argument("model_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @_config_option
 @click.option("--json", "json_path", type=click.Path(dir_okay=False),
               help="Write the table as JSON.")
@@ -306,9 +348,14 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
                    "test takes.")
 @click.option("--view-dir", type=click.Path(file_okay=False), default="views",
               show_default=True, help="Folder of the --view pages (view_<take>.html).")
-def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick, n_views,
+def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_views,
              view_dir):
-    """The reconstruction metrics table over a corpus' test takes."""
+    """The reconstruction metrics table over a corpus' test takes.
+
+    The model folder comes first, then the corpus, as for decode.
+
+    Example: gaitkit evaluate out/models out/corpus --text out/results.txt
+    """
     from gaitkit.recipe.evaluate import DEFAULT_CONDITIONS, QUICK_CONDITIONS, format_table, \
         write_results
     from gaitkit.recipe.evaluate import evaluate as run

@@ -129,7 +129,7 @@ def test_decode_happy_path(tiny, tmp_path):
     mlf, js = tmp_path / "rec.mlf", tmp_path / "rec.json"
     res = ok(run("decode", tiny.models, tiny.corpus, "--strategy", "fixed-lag", "--lag", "2",
                  "-i", mlf, "--json", js))
-    assert res.stdout.startswith("fixed-lag L=2 (input dims, 3 takes): frame agreement ")
+    assert res.stdout.startswith("fixed-lag L=2 (input dims, 3 takes): state agreement with the offline alignment ")
     figures = json.loads(js.read_text())
     assert figures["strategy"] == "fixed-lag" and figures["lag"] == 2
     assert f"Acc={figures['percent_accuracy']:.2f}" in res.stdout
@@ -247,7 +247,7 @@ def test_reconstruct_a_file_that_is_not_bvh(tiny, tmp_path):
 def test_evaluate_quick_writes_json_and_text(tiny, tmp_path):
     js, txt = tmp_path / "e.json", tmp_path / "e.txt"
     recipe = write_recipe(tmp_path / "r.toml", "[evaluate]\ngmr_components = 2\n")
-    res = ok(run("evaluate", tiny.corpus, tiny.models, "--quick", "--config", recipe,
+    res = ok(run("evaluate", tiny.models, tiny.corpus, "--quick", "--config", recipe,
                  "--json", js, "--text", txt))
     result = json.loads(js.read_text())
     assert txt.read_text().rstrip() == res.stdout.rstrip()
@@ -261,7 +261,7 @@ def test_evaluate_takes_the_recipes_synthesis_settings(tiny, tmp_path):
     recipe = write_recipe(tmp_path / "r.toml", "[synthesis]\nmapping = false\n"
                                                "[evaluate]\nbaselines = false\n")
     js = tmp_path / "e.json"
-    ok(run("-q", "evaluate", tiny.corpus, tiny.models, "--quick", "--config", recipe,
+    ok(run("-q", "evaluate", tiny.models, tiny.corpus, "--quick", "--config", recipe,
            "--json", js))
     rows = {r["condition"]: r for r in json.loads(js.read_text())["rows"]}
     assert rows["mapping P20 C1 F0 (paper)"]["rot_deg"] == \
@@ -270,7 +270,7 @@ def test_evaluate_takes_the_recipes_synthesis_settings(tiny, tmp_path):
 
 
 def test_evaluate_missing_folders(tiny, tmp_path):
-    usage_error(run("evaluate", tmp_path / "nocorpus", tiny.models), "nocorpus")
+    usage_error(run("evaluate", tiny.models, tmp_path / "nocorpus"), "nocorpus")
     gaitkit_error(run("evaluate", tiny.corpus, tiny.corpus), "is not a gaitkit model folder")
 
 

@@ -522,7 +522,7 @@ def test_write_test_views_true_reconstructed_no_mapping(tiny, tmp_path):
 
 def test_cli_evaluate_view(tiny, tmp_path):
     views = tmp_path / "pages"
-    res = run("evaluate", tiny.corpus, tiny.models, "--quick", "--view", "1",
+    res = run("evaluate", tiny.models, tiny.corpus, "--quick", "--view", "1",
               "--view-dir", views)
     assert res.exit_code == 0, (res.output, res.exception)
     assert f"views: 1 page(s) in {views}" in res.stdout
