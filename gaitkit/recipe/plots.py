@@ -321,7 +321,10 @@ def plot_states(path, labels, states, frame_rate, *, reference=None, title=None)
     reference : sequence of (int, int, str), optional
         Reference steps as (start_frame, end_frame, name), end exclusive
         (a corpus manifest's ``steps``); drawn as a band above the
-        decoded one, with the frame agreement in the title.
+        decoded one, with the step agreement in the title (the share of
+        frames whose decoded step is the reference's; not decode's state
+        agreement, which compares (model, state) with the offline
+        alignment).
     title : str, optional
 
     Returns
@@ -393,7 +396,7 @@ def plot_states(path, labels, states, frame_rate, *, reference=None, title=None)
         known = np.array([r is not None for r in ref_frames])
         if known.any():
             agree = np.mean([labels[k] == ref_frames[k] for k in np.flatnonzero(known)])
-            head += f"  (frame agreement with the reference {100 * agree:.1f} %)"
+            head += f"  (step agreement with the reference {100 * agree:.1f} %)"
     ax_band.set_title(head, fontsize=12, loc="left")
     fig.subplots_adjust(left=0.08, right=0.98, top=0.86, bottom=0.15)
     return _save(fig, path)
@@ -715,6 +718,22 @@ def _cycle_frames(steps, n_frames, n_figures=9, skip_steps=2):
     return np.unique(np.linspace(start, end - 1, n_figures).round().astype(int))
 
 
+def crop_note(take) -> str:
+    """Why a prepared take has fewer frames than its BVH, for a plot title.
+
+    `take` is a corpus manifest's entry (a dict, or an object with the same
+    attributes): ``prepare`` keeps the frames from the first to the last
+    step boundary and crops the partial steps at the ends.  Empty when
+    nothing was cropped or the entry does not say.
+    """
+    def get(key):
+        return take.get(key) if isinstance(take, dict) else getattr(take, key, None)
+    start, end, total = get("crop_start"), get("crop_end"), get("bvh_frames")
+    if None in (start, end, total) or (start == 0 and end == total):
+        return ""
+    return f"frames {start}-{end} of {total}: prepare keeps whole steps only"
+
+
 def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> list:
     """The four figures of one test take: trajectories, states, joint errors,
     stick figures.
@@ -789,12 +808,14 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     os.makedirs(out_dir, exist_ok=True)
     paths = [os.path.join(out_dir, f) for f in DEMO_FILES]
     names = rec.output_names
+    note = crop_note(entry)
+    note = f"\n{note}" if note else ""
     plot_trajectories(paths[0], y_real, result.outputs, names, rate, inputs=x,
                       input_names=rec.input_names,
                       title=f"{name}: real vs reconstructed outputs ({mode}, "
-                            f"P{rec.options['past']} F{rec.options['future']})")
+                            f"P{rec.options['past']} F{rec.options['future']}){note}")
     plot_states(paths[1], result.labels, result.states, rate, reference=entry.get("steps"),
-                title=f"{name}: decoded steps and states")
+                title=f"{name}: decoded steps and states{note}")
     joints = [j for j in _groups(names)
               if all(f"{j}.{a}" in names for a in ("rx", "ry", "rz"))]
     cols = np.array([[names.index(f"{j}.{a}") for a in ("rx", "ry", "rz")] for j in joints],
@@ -807,7 +828,7 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
         errs.append(geodesic_angle(y_real[:, cols], y[:, cols]))
     plot_joint_errors(paths[2], joints, errs, unit="deg", conditions=conds,
                       title=f"{name}: geodesic rotation error per joint over "
-                            f"{statics.shape[0]} frames")
+                            f"{statics.shape[0]} frames{note}")
     spec = F.FeatureSpec.from_dict(manifest["features"])
     frame_time = float(manifest["frame_time"])
     origin = entry.get("origin")
