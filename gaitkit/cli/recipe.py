@@ -7,9 +7,11 @@ and calls one function of :mod:`gaitkit.recipe`.
 from __future__ import annotations
 
 import json
-import sys
+import time
 
 import click
+
+from gaitkit.cli.progress import Progress
 
 __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 
@@ -36,23 +38,44 @@ def _quiet():
     return bool(root.obj and root.obj.get("quiet"))
 
 
-class _Bar:
-    """A click progress bar on stderr, or nothing with -q."""
+#: What each evaluate row costs, relative to the paper's row: measured on the
+#: Bandai-Namco corpus of recipes/gait-reconstruction/bandai.toml (15 test
+#: takes; load average 11 on 2 cores, other agents running): the paper row
+#: 1.4 s, full-covariance MLPG 11 s, GMR on 5 stacked frames 23 s.  Rows not
+#: named cost 1.  The bar's share and ETA follow these weights.
+_ROW_COST = {
+    "mapping P5": 0.7,
+    "mapping P10": 0.7,
+    "mapping full-cov MLPG": 8.0,
+    "ridge baseline, current frame": 0.3,
+    "ridge baseline, 5 frames stacked": 1.2,
+    "GMR baseline, current frame": 6.0,
+    "GMR baseline, 5 frames stacked": 16.0,
+}
 
-    def __init__(self, label, total):
-        self.bar = None if _quiet() else click.progressbar(length=total, label=label,
-                                                           file=sys.stderr)
-        if self.bar is not None:
-            self.bar.__enter__()
 
-    def step(self, n=1):
-        if self.bar is not None:
-            self.bar.update(n)
+def _row_cost(name):
+    return _ROW_COST.get(name, 1.0)
 
-    def close(self):
-        if self.bar is not None:
-            self.bar.__exit__(None, None, None)
-            self.bar = None
+
+def _baseline_rows(context):
+    """The names of evaluate's baseline rows (as gaitkit.recipe.evaluate makes them)."""
+    return [f"{label} baseline, " + ("current frame" if ctx == 0 else f"{ctx + 1} frames stacked")
+            for label in ("ridge", "GMR") for ctx in (0, context)]
+
+
+class _StageTimes:
+    """``progress(stage)`` after each stage: one line on stderr with its time."""
+
+    def __init__(self, prefix):
+        self.prefix = prefix
+        self.last = time.perf_counter()
+
+    def __call__(self, stage):
+        now = time.perf_counter()
+        if not _quiet():
+            click.echo(f"{self.prefix}: {stage} {now - self.last:.1f} s", err=True)
+        self.last = now
 
 
 def _renamed(value, old, new):
@@ -113,13 +136,12 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
                                          "states": states, "herest_iterations": iterations})
     n = 3 + 2 * 2 + config["train"]["herest_iterations"]
-    bar = _Bar("training", n)
+    bar = Progress("training", n)
     last = [0]
 
     def progress(stage, done, total):
-        if bar.bar is not None:
-            bar.bar.length = total          # the corpus' number of models decides
-        bar.step(done - last[0])
+        # the corpus' number of models decides the total
+        bar.done(stage, done - last[0], total=total)
         last[0] = done
     try:
         with open_engine(workers, scheduler) as engine:
@@ -364,11 +386,13 @@ def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_
     e = config["evaluate"]
     base = _recipe_options(config)          # the recipe's settings, as gaitkit demo uses them
     conditions = QUICK_CONDITIONS if quick else DEFAULT_CONDITIONS
-    bar = _Bar("evaluating", len(conditions) + (4 if e["baselines"] else 0))
+    rows = [name for name, _ in conditions] + (_baseline_rows(e["context"]) if e["baselines"]
+                                               else [])
+    bar = Progress("evaluating", sum(_row_cost(r) for r in rows))
     try:
         result = run(corpus_dir, model_dir, conditions=conditions, baselines=e["baselines"],
                      context=e["context"], gmr_components=e["gmr_components"],
-                     base_options=base, progress=lambda name: bar.step())
+                     base_options=base, progress=lambda name: bar.start(name, _row_cost(name)))
     finally:
         bar.close()
     write_results(result, json_path, text_path)
@@ -399,10 +423,6 @@ def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, n_views):
     config = _config(config_path, synthetic={
         "styles": [s.strip() for s in styles.split(",") if s.strip()] if styles else None,
         "takes": takes, "seed": seed, "seconds": seconds})
-    bar = _Bar("demo", 6)
-    try:
-        summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
-                           progress=lambda stage: bar.step())
-    finally:
-        bar.close()
+    summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
+                       progress=_StageTimes("gaitkit demo"))
     _echo(summary["text"].rstrip())
