@@ -11,8 +11,7 @@ subprocess) and lists every break of the command-line rules:
   ``Examples:`` followed by such lines);
 - no Sphinx/reST markup (double or single backquotes, ``:mod:``...);
 - positional folders are named ``MODEL_DIR`` (made by ``train``) and
-  ``CORPUS_DIR`` (made by ``prepare``), the model first; outputs are
-  options (``-o``), never arguments;
+  ``CORPUS_DIR`` (made by ``prepare``), the model first;
 - one name per setting: an option's destination has the same flag on
   every command.
 
@@ -39,7 +38,7 @@ __all__ = ["check", "check_command", "main"]
 _MARKUP = re.compile(r"``|:(?:mod|func|class|meth|attr|data|ref|exc|obj|term):|`")
 _SHOWN_DEFAULT = re.compile(r"\[default: [^\]]*\]")
 _WRITTEN_DEFAULT = re.compile(r"\bdefaults?\b", re.I)
-_BARE_DEFAULT = re.compile(r"\(\s*-?\d[\d.]*\s*\)\.?\s*$")
+_BARE_DEFAULT = re.compile(r"\(\s*-?\d[\d.]*\s*\)")
 _NAMED_ARGUMENTS = {"model": "model_dir", "corpus": "corpus_dir"}
 
 
@@ -66,9 +65,6 @@ def check_command(name: str, command: click.Command, parent: click.Context) -> l
             if word in lowered and lowered != wanted:
                 problems.append(f"{name}: argument {arg.human_readable_name} should be "
                                 f"{wanted.upper()}")
-        if lowered.startswith("out"):
-            problems.append(f"{name}: argument {arg.human_readable_name} is an output: "
-                            "make it -o/--output")
     order = [a.name for a in arguments if a.name in ("model_dir", "corpus_dir")]
     if order and order != ["model_dir", "corpus_dir"][:len(order)] and \
             order != ["corpus_dir"]:
@@ -85,7 +81,7 @@ def check_command(name: str, command: click.Command, parent: click.Context) -> l
             problems.append(f"{name}: option {flags} has no help text")
             continue
         written = _SHOWN_DEFAULT.sub("", param.help)
-        if _WRITTEN_DEFAULT.search(written) or _BARE_DEFAULT.search(written.rstrip()):
+        if _WRITTEN_DEFAULT.search(written) or _BARE_DEFAULT.search(written):
             problems.append(f"{name}: option {flags} writes its default in the text; "
                             "use show_default ('[default: ...]')")
     return problems

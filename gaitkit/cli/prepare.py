@@ -67,18 +67,18 @@ class _Progress:
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Corpus folder to create.")
 @click.option("--synthetic", is_flag=True, help="Use the built-in stylistic walker.")
-@click.option("--styles", help="Walker styles, comma-separated (default all: "
-                               + ", ".join(synthetic.STYLE_NAMES) + ").")
+@click.option("--styles", help="Walker styles, comma-separated.",
+              show_default="all: " + ", ".join(synthetic.STYLE_NAMES))
 @click.option("--takes", type=click.IntRange(1, 1000), default=3, show_default=True,
               help="Walker takes per style.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Walker random seed.")
 @click.option("--seconds", type=click.FloatRange(1.0, 600.0), default=8.0, show_default=True,
               help="Walker take length.")
 @click.option("--fps", type=click.FloatRange(1.0, 1000.0), default=None,
-              help="Corpus frame rate; takes at other rates are resampled "
-                   "(default: the takes' own rate; the walker's default is 30).")
-@click.option("--joints", help="Feature joints, comma-separated (default: every joint "
-                               "whose rotation varies).")
+              show_default="the takes' own rate; 30 for the walker",
+              help="Corpus frame rate; takes at other rates are resampled.")
+@click.option("--joints", help="Feature joints, comma-separated.",
+              show_default="every joint whose rotation varies")
 @click.option("--input-joints", help="Input (mask) joints, comma-separated; the other "
                                      "feature joints are output.")
 @click.option("--output-joints", help="Output (mask) joints, comma-separated.")
@@ -99,24 +99,27 @@ class _Progress:
               help="HTK ACCWINDOW.")
 @click.option("--windows", help="HTS window files, comma-separated (e.g. win0,win1,win2): "
                                 "USER files [c*w0, c*w1, ...] instead of HTK deltas.")
-@click.option("--test-pattern", help="Comma-separated globs on take names for the test "
-                                     "set (walker default: the last take of each style).")
+@click.option("--test-pattern", help="Comma-separated globs on take names for the test set.",
+              show_default="none; for the walker its last take of each style")
 @click.option("--keep-going", is_flag=True, help="Report and skip unreadable files.")
 @click.option("--save-bvh", is_flag=True, help="Also write the takes as used to bvh/.")
 @click.option("--reference", type=click.Path(exists=True, dir_okay=False),
               help="JSON of exp-map branch reference vectors per joint.")
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
-              help="Recipe file (TOML): its [corpus] and [synthetic] settings are the "
-                   "defaults of the options above.")
+              help="Recipe file (TOML): its [corpus] and [synthetic] settings stand for "
+                   "the options above that are not given.")
 @click.pass_context
 def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, joints,
             input_joints, output_joints, preset, roles, root, deltas, accels, delta_window,
             acc_window, windows, test_pattern, keep_going, save_bvh, reference, config_path):
     """Turn BVH files (or the synthetic walker) into an HTK corpus.
 
+    INPUTS are BVH files or folders of them.
+
     \b
-    gaitkit prepare BVH_OR_DIR... -o CORPUS_DIR [options]
-    gaitkit prepare --synthetic [--styles a,b] [--takes N] [--seed S] -o CORPUS_DIR
+    Examples:
+    gaitkit prepare takes/ -o out/corpus --test-pattern '*_002'
+    gaitkit prepare --synthetic --styles normal,proud --takes 3 -o out/corpus
     """
     from gaitkit.recipe.prepare import PrepareConfig, collect_inputs, prepare_corpus, \
         prepare_synthetic

@@ -24,7 +24,7 @@ def _recipe_default(section, key):
     """A recipe setting's default, as ``--help`` shows it (``[default: ...]``)."""
     from gaitkit.recipe.config import default_config
     value = default_config()[section][key]
-    return f"{value}, the recipe's [{section}] {key}"
+    return f"{value}, or the recipe file's {section}.{key}"
 
 
 def _config(config_path, **sections):

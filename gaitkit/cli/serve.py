@@ -121,7 +121,7 @@ def serve(model_dir, host, port, send_to, max_streams, eviction, rate_limit, bur
 @click.command("replay")
 @click.argument("take", type=click.Path(exists=True, dir_okay=False))
 @click.option("--to", "to", required=True, callback=_host_port, metavar="HOST:PORT",
-              help="The `gaitkit serve` to stream to.")
+              help="The gaitkit serve to stream to.")
 @click.option("--listen", default="127.0.0.1:0", show_default=True, callback=_host_port,
               metavar="[HOST:]PORT",
               help="Where replies arrive (the server's --send-to, if it has one).")
@@ -147,6 +147,8 @@ def replay(take, to, listen, fast, window, stream_id, columns, manifest, timeout
     Reports end-to-end latency per frame (median, 99th percentile), the
     processing latency without the reconstructor's own delay, and lost
     frames.
+
+    Example: gaitkit replay walk.bvh --to 127.0.0.1:9000 --manifest out/corpus --fast
     """
     from gaitkit.fileio import atomic_write
     from gaitkit.realtime.replay import replay_file, write_outputs

@@ -25,7 +25,7 @@ __all__ = ["view"]
               help="Frames to show (END exclusive; either may be left out), in the first "
                    "take's frame numbers.")
 @click.option("--fps", type=click.FloatRange(0.1, 1000.0), default=None,
-              help="Playback frames per second (default the first take's frame rate).")
+              show_default="the first take's frame rate", help="Playback frames per second.")
 @click.option("--highlight", type=click.FloatRange(0.0, 180.0), default=20.0,
               show_default=True, metavar="DEG",
               help="Colour the joints whose local rotation differs from the first take's "
@@ -35,12 +35,13 @@ __all__ = ["view"]
               help="Step labels to show under the figures: an MLF (each take gets the entry "
                    "of its file name) or a label file named as a take (e.g. the output of "
                    "reconstruct --labels). Repeatable.")
-@click.option("--name", "names", multiple=True,
-              help="Caption of each take, in order (default the file names). Repeatable.")
+@click.option("--name", "names", multiple=True, show_default="the file names",
+              help="Caption of each take, in order. Repeatable.")
 @click.option("--max-frames", type=click.IntRange(1, 10_000_000), default=None,
-              help=f"Refuse to show more frames than this (memory); default "
-                   f"{DEFAULT_MAX_FRAMES['html']} for HTML and MP4, {DEFAULT_MAX_FRAMES['gif']} "
-                   f"for GIF (the GIF writer holds every frame).")
+              show_default=f"{DEFAULT_MAX_FRAMES['html']} for HTML and MP4, "
+                           f"{DEFAULT_MAX_FRAMES['gif']} for GIF",
+              help="Refuse to show more frames than this (memory; the GIF writer holds "
+                   "every frame).")
 def view(bvh_files, out_path, overlay, azimuth, elevation, frame_range, fps, highlight,
          label_files, names, max_frames):
     """Draw BVH takes as moving stick figures, one camera for all.
@@ -48,7 +49,9 @@ def view(bvh_files, out_path, overlay, azimuth, elevation, frame_range, fps, hig
     The first take is the reference: its frame rate is the clock (other
     takes are resampled to it) and the highlights compare with it.  Each
     take uses its own skeleton's forward kinematics, so the input and the
-    output of ``gaitkit reconstruct`` can be compared directly.
+    output of gaitkit reconstruct can be compared directly.
+
+    Example: gaitkit view walk.bvh walk_full.bvh -o walk.html --labels walk_full.lab
     """
     from gaitkit.recipe.view import parse_frame_range, view_files
 
