@@ -6,7 +6,7 @@ Thin wrapper: parses HCopy's switches and source/target groups
 """
 from __future__ import annotations
 
-import click
+import sys
 
 from gaitkit import __version__
 from gaitkit.cli.htkargs import Switch, htk_command, parse
@@ -94,7 +94,9 @@ def hcopy(argv):
         if letter in args and args.get(letter).upper() != "HTK":
             raise UsageError(f"HCopy: file format {args.get(letter)} is not supported "
                              "(gaitkit reads and writes HTK format only)")
-    out = click.get_text_stream("stdout")
+    # sys.stdout itself (click.get_text_stream is deprecated from Click 8.5 and
+    # goes in Click 9); under click.testing.CliRunner it is the captured stream
+    out = sys.stdout
     cmdline = " ".join(["HCopy", *argv]) + " \n"
     if "A" in args:
         out.write(cmdline)

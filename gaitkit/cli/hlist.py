@@ -5,7 +5,7 @@ Thin wrapper: parses HList's switches and prints what
 """
 from __future__ import annotations
 
-import click
+import sys
 
 from gaitkit import __version__
 from gaitkit.cli.htkargs import Switch, htk_command, parse
@@ -56,7 +56,9 @@ def hlist(argv):
     if "e" in args and "s" in args and args.argv.index("-s") < args.argv.index("-e") \
             and end < start:
         raise UsageError(f"HList: -e {end} is before -s {start}")
-    out = click.get_text_stream("stdout")
+    # sys.stdout itself (click.get_text_stream is deprecated from Click 8.5 and
+    # goes in Click 9); under click.testing.CliRunner it is the captured stream
+    out = sys.stdout
     if "A" in args:
         out.write(_command_line("HList", argv))
     if "V" in args:
