@@ -151,8 +151,15 @@ class _Tokens:
         return out
 
 
-def _parse_joint(toks, keyword_tok, parent, acc):
-    """Parse ``ROOT|JOINT name { ... }`` into `acc` (lists); recursive."""
+def _open_joint(toks, keyword_tok, parent, acc):
+    """Read ``ROOT|JOINT name {``, its OFFSET and CHANNELS into `acc` (lists).
+
+    Returns
+    -------
+    j, name
+        The new joint's index and name; its children and ``}`` are left
+        to :func:`_parse_hierarchy`.
+    """
     name_toks = toks.rest_of_line(keyword_tok[1])
     brace_on_line = bool(name_toks) and name_toks[-1][0] == "{"
     if brace_on_line:
@@ -172,7 +179,7 @@ def _parse_joint(toks, keyword_tok, parent, acc):
     acc["channels"].append(())
     acc["end_sites"].append(None)
 
-    tok = toks.expect("OFFSET", f"as the first entry of joint {name}")
+    toks.expect("OFFSET", f"as the first entry of joint {name}")
     acc["offsets"][j] = [toks.number(f"OFFSET value of joint {name}") for _ in range(3)]
     tok = toks.peek()
     if tok is not None and tok[0] == "CHANNELS":
@@ -197,14 +204,25 @@ def _parse_joint(toks, keyword_tok, parent, acc):
             chans.append(ctok[0])
         acc["channels"][j] = tuple(chans)
     # A joint without CHANNELS is legal (a fixed joint).
+    return j, name
 
-    while True:
+
+def _parse_hierarchy(toks, root_tok, acc):
+    """Parse ``ROOT name { ... }`` and every joint below it into `acc` (lists).
+
+    The open joints are kept on an explicit stack, not Python's: a
+    hierarchy nested thousands deep is read like any other instead of
+    exhausting the recursion limit.
+    """
+    stack = [_open_joint(toks, root_tok, -1, acc)]
+    while stack:
+        j, name = stack[-1]
         tok = toks.next(f"'}}' closing joint {name}")
         word = tok[0]
         if word == "}":
-            return
-        if word == "JOINT":
-            _parse_joint(toks, tok, j, acc)
+            stack.pop()
+        elif word == "JOINT":
+            stack.append(_open_joint(toks, tok, j, acc))
         elif word == "End":
             site = toks.next("'Site' after 'End'")
             if site[0] != "Site":
@@ -303,7 +321,7 @@ def parse_bvh(text: str, path="<string>", name: str = "") -> Motion:
         tok = toks.next("ROOT")
         if tok[0] != "ROOT":
             raise toks.error(f"expected 'ROOT' or 'MOTION', found '{tok[0]}'", tok)
-        _parse_joint(toks, tok, -1, acc)
+        _parse_hierarchy(toks, tok, acc)
     if not acc["names"]:
         raise toks.error("no ROOT joint in the hierarchy")
     if toks.line_of_motion is None:
@@ -328,10 +346,23 @@ def parse_bvh(text: str, path="<string>", name: str = "") -> Motion:
     i += 1
 
     n_channels = skeleton.n_channels
-    if n_channels == 0:
-        # nothing is keyed: the frame lines (if any) are blank
-        return Motion(skeleton, frame_time, np.zeros((n_frames, 0)), name)
     body = lines[i:]
+    if n_channels == 0:
+        # nothing is keyed: each frame is a blank line.  The lines must be
+        # there, or 'Frames: 20000000' in a 100-byte file would make 20
+        # million frames for the next step to expand into joint transforms.
+        if body and body[-1] == "":
+            body.pop()          # after the file's last line end
+        if len(body) < n_frames:
+            raise HTKFormatError(f"'Frames: {n_frames}' but the file has {len(body)} frame "
+                                 f"lines (a skeleton without channels has one blank line "
+                                 f"per frame)", path, line=i + len(body) + 1)
+        for no, l in enumerate(body, start=i + 1):
+            if l.strip():
+                raise HTKFormatError(f"'{l.strip()[:20]}' on a frame line, but the "
+                                     f"hierarchy has no channels", path, line=no,
+                                     column=_column_of(l, 0))
+        return Motion(skeleton, frame_time, np.zeros((n_frames, 0)), name)
     while body and not body[-1].strip():
         body.pop()
     rows = [(no, l) for no, l in enumerate(body, start=i + 1) if l.strip()]
@@ -422,27 +453,31 @@ def format_bvh(motion: Motion) -> str:
         if p >= 0:
             children[p].append(j)
 
-    def emit(j, depth):
+    # depth-first with an explicit stack (a deep hierarchy must not exhaust
+    # Python's recursion limit): ("open", j, depth) writes a joint's head and
+    # schedules its children, then ("close", j, depth) its End Site and brace
+    stack = [("open", j, 0) for j in reversed(range(sk.n_joints)) if sk.parents[j] < 0]
+    while stack:
+        what, j, depth = stack.pop()
         ind = "\t" * depth
-        kw = "ROOT" if sk.parents[j] < 0 else "JOINT"
-        out.append(f"{ind}{kw} {sk.names[j]}")
-        out.append(f"{ind}{{")
-        out.append(f"{ind}\tOFFSET {' '.join(_num(v) for v in sk.offsets[j])}")
-        # always a CHANNELS line ("CHANNELS 0" for a fixed joint): Blender's
-        # importer is line based and takes the line after OFFSET as CHANNELS
-        out.append(f"{ind}\tCHANNELS {' '.join([str(len(sk.channels[j]))] + list(sk.channels[j]))}")
-        for c in children[j]:
-            emit(c, depth + 1)
-        if sk.end_sites[j] is not None:
-            out.append(f"{ind}\tEnd Site")
-            out.append(f"{ind}\t{{")
-            out.append(f"{ind}\t\tOFFSET {' '.join(_num(v) for v in sk.end_sites[j])}")
-            out.append(f"{ind}\t}}")
-        out.append(f"{ind}}}")
-
-    for j in range(sk.n_joints):
-        if sk.parents[j] < 0:
-            emit(j, 0)
+        if what == "open":
+            kw = "ROOT" if sk.parents[j] < 0 else "JOINT"
+            out.append(f"{ind}{kw} {sk.names[j]}")
+            out.append(f"{ind}{{")
+            out.append(f"{ind}\tOFFSET {' '.join(_num(v) for v in sk.offsets[j])}")
+            # always a CHANNELS line ("CHANNELS 0" for a fixed joint): Blender's
+            # importer is line based and takes the line after OFFSET as CHANNELS
+            out.append(f"{ind}\tCHANNELS "
+                       f"{' '.join([str(len(sk.channels[j]))] + list(sk.channels[j]))}")
+            stack.append(("close", j, depth))
+            stack.extend(("open", c, depth + 1) for c in reversed(children[j]))
+        else:
+            if sk.end_sites[j] is not None:
+                out.append(f"{ind}\tEnd Site")
+                out.append(f"{ind}\t{{")
+                out.append(f"{ind}\t\tOFFSET {' '.join(_num(v) for v in sk.end_sites[j])}")
+                out.append(f"{ind}\t}}")
+            out.append(f"{ind}}}")
     out.append("MOTION")
     out.append(f"Frames: {motion.n_frames}")
     out.append(f"Frame Time: {_num(motion.frame_time)}")
