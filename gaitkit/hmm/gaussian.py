@@ -13,7 +13,17 @@ import numpy as np
 from gaitkit.errors import GaitkitError
 from gaitkit.hmm.model import Gaussian
 
-__all__ = ["GaussianBank", "marginal", "conditional", "ConditionalGaussian"]
+__all__ = ["GaussianBank", "marginal", "conditional", "ConditionalGaussian",
+           "IndefiniteCovarianceError"]
+
+
+class IndefiniteCovarianceError(GaitkitError, np.linalg.LinAlgError):
+    """An inverse covariance that is not positive definite.
+
+    A :class:`~gaitkit.errors.GaitkitError`, and numpy's ``LinAlgError``
+    too, so that a caller that knows more (the decoder's state numbers)
+    can catch it where it caught numpy's error and say so.
+    """
 
 
 def _as_index(dims, n):
@@ -115,6 +125,40 @@ def conditional(gaussian: Gaussian, x_dims, y_dims, shrinkage: float = 0.0) -> C
     return ConditionalGaussian(xi, yi, mu_x, mu_y, a, 0.5 * (c + c.T))
 
 
+def _check_parameters(gaussians, labels=None):
+    """Refuse Gaussians the bank cannot score, naming the first bad one.
+
+    An MMF read by :mod:`gaitkit.htk.mmf` has passed these checks already;
+    this catches model sets built or edited in code (a NaN mean from a
+    failed update, a precision that lost definiteness), which would
+    otherwise surface as numpy's ``LinAlgError`` or silent NaN scores.
+
+    Returns
+    -------
+    list of ndarray or None
+        The Cholesky factor of each precision matrix (full Gaussians).
+    """
+    chol_prec = []
+    for s, g in enumerate(gaussians):
+        name = f"Gaussian {labels[s]!s}" if labels is not None else f"Gaussian {s}"
+        if not np.all(np.isfinite(g.mean)):
+            raise GaitkitError(f"{name}: the mean has a value that is not finite")
+        if g.is_full:
+            if not np.all(np.isfinite(g.inv_covar)):
+                raise GaitkitError(f"{name}: the inverse covariance has a value that is "
+                                   f"not finite")
+            try:
+                chol_prec.append(np.linalg.cholesky(g.inv_covar))
+            except np.linalg.LinAlgError:
+                raise IndefiniteCovarianceError(f"{name}: the inverse covariance is not "
+                                                f"positive definite") from None
+        elif not np.all(np.isfinite(g.variance) & (g.variance > 0)):
+            k = int(np.flatnonzero(~(np.isfinite(g.variance) & (g.variance > 0)))[0])
+            raise GaitkitError(f"{name}: variance {k} is {g.variance[k]}; variances must be "
+                               f"positive and finite")
+    return chol_prec or None
+
+
 class GaussianBank:
     """A stack of Gaussians, all diagonal or all full, scored in one call.
 
@@ -127,6 +171,15 @@ class GaussianBank:
     use_file_gconst : bool, default True
         Use a GCONST read from a file (HTK does) when scoring all
         dimensions; marginals always recompute theirs.
+    labels : sequence of str, optional
+        A name per Gaussian (e.g. ``"R[3]"``) for error messages.
+
+    Raises
+    ------
+    GaitkitError
+        Gaussians of mixed kinds or sizes; a mean or variance that is not
+        finite, a variance that is not positive, or an inverse covariance
+        that is not positive definite (named by its label or index).
 
     Notes
     -----
@@ -135,7 +188,7 @@ class GaussianBank:
     ``|(x - mu)^T L|^2``: one batched matrix product for all states.
     """
 
-    def __init__(self, gaussians, dims=None, use_file_gconst=True):
+    def __init__(self, gaussians, dims=None, use_file_gconst=True, labels=None):
         gaussians = list(gaussians)
         if not gaussians:
             raise GaitkitError("a Gaussian bank needs at least one Gaussian")
@@ -146,6 +199,7 @@ class GaussianBank:
         n = gaussians[0].dim
         if any(g.dim != n for g in gaussians):
             raise GaitkitError("Gaussians of different dimensions in one bank")
+        chol_prec = _check_parameters(gaussians, labels)
         if dims is not None:
             gaussians = [marginal(g, dims) for g in gaussians]
             use_file_gconst = False
@@ -158,7 +212,11 @@ class GaussianBank:
         else:
             self.gconsts = np.array([g.compute_gconst() for g in gaussians])
         if self.full:
-            self.chol_prec = np.stack([np.linalg.cholesky(g.inv_covar) for g in gaussians])
+            if dims is not None:
+                # a marginal's precision (the inverse of a sub-block of a
+                # positive definite covariance) is positive definite too
+                chol_prec = [np.linalg.cholesky(g.inv_covar) for g in gaussians]
+            self.chol_prec = np.stack(chol_prec)
             self.inv_var = None
         else:
             self.inv_var = 1.0 / np.stack([g.variance for g in gaussians])   # (S, n)

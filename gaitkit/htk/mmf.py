@@ -243,7 +243,7 @@ class _Loader:
             obj = self.parse_vector(keyword)
         elif kind in ("i", "c"):
             self.expect_kw("INVCOVAR" if kind == "i" else "LLTCOVAR")
-            obj = self.parse_trimat()
+            obj = self.parse_trimat(f"macro ~{kind} {name!r}")
         elif kind == "t":
             self.expect_kw("TRANSP")
             obj = self.parse_transp(None)
@@ -538,7 +538,7 @@ class _Loader:
         elif tok.is_kw("INVCOVAR", "LLTCOVAR") or tok.is_macro("i", "c"):
             kind = "FULLC" if (tok.is_kw("INVCOVAR") or tok.is_macro("i")) else "LLTC"
             if tok.kind == "keyword":
-                mat = self.parse_trimat()
+                mat = self.parse_trimat(where)
             else:
                 mat = self.lookup(tok.value, tok.pos)
             if mat.shape[0] != dim:
@@ -571,7 +571,7 @@ class _Loader:
         self.advance()
         return vec
 
-    def parse_trimat(self):
+    def parse_trimat(self, where):
         tok = self.tok
         n = self.sc.read_int(tok.binary, f"<{tok.value}> size")
         if n < 1:
@@ -583,6 +583,7 @@ class _Loader:
         mat[iu] = vals
         if tok.value == "INVCOVAR":
             mat = mat + np.triu(mat, 1).T
+            _check_positive_definite(mat, self, tok.pos, where)
         else:  # <LLTCOVAR>: held as the inverse covariance too
             mat = _llt_to_inverse(mat, self, tok.pos)
         self.advance()
@@ -648,6 +649,23 @@ class _Loader:
                 hmms[logical] = self.hmms[physical]
         ms = ModelSet(options=options, hmms=hmms, macros=self.macros)
         return LoadResult(ms, self.origin, self.order)
+
+
+def _check_positive_definite(inv_covar, loader, pos, where):
+    """An ``<INVCOVAR>`` must be positive definite to be an inverse covariance.
+
+    HTK reads any symmetric matrix and fails later (or scores with a
+    negative determinant); gaitkit's Gaussian bank needs the Cholesky
+    factor of each one, so a matrix without one is a format error here,
+    at the file and line that hold it.
+    """
+    try:
+        np.linalg.cholesky(inv_covar)
+    except np.linalg.LinAlgError:
+        lowest = float(np.linalg.eigvalsh(inv_covar)[0])
+        raise loader.error(f"{where}: <INVCOVAR> {inv_covar.shape[0]} is not positive definite "
+                           f"(smallest eigenvalue {lowest:.6g}), so it is no inverse "
+                           f"covariance and has no Gaussian density", pos) from None
 
 
 def _llt_to_inverse(upper, loader, pos):

@@ -29,11 +29,12 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaitkit.errors import HTKFormatError
+from gaitkit.errors import GaitkitWarning, HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
 
 __all__ = [
@@ -79,6 +80,12 @@ CRC_MODULUS = 36897
 #: HTK 3.4.1 refuses headers outside these limits ("not an HTK file").
 MAX_SAMP_SIZE = 5000
 MAX_SAMP_PERIOD = 1_000_000
+#: gaitkit's own limit on sampPeriod, 100 ns: 10 s a frame.  HTK's 0.1 s
+#: (10 frames/s) is a speech limit; motion is captured or resampled below
+#: it (a 5 fps take is 2000000), so gaitkit writes and reads such files
+#: (with a warning on writing: HTK's own tools refuse them).  The bound
+#: still catches a byte-swapped header (333333 swapped is 353764608).
+GAITKIT_MAX_SAMP_PERIOD = 100_000_000
 _INT16_KINDS = (WAVEFORM, IREFC, DISCRETE)
 
 
@@ -261,9 +268,10 @@ def unpack_header(raw: bytes, *, byte_order: str = "big", path=None) -> ParamHea
     ------
     HTKFormatError
         Fewer than 12 bytes; a field HTK refuses (nSamples <= 0, sampSize
-        outside 1..5000, sampPeriod outside 1..1000000); an unknown base
-        kind; qualifiers that contradict each other; a sampSize that does
-        not fit the kind.
+        outside 1..5000) or gaitkit does (sampPeriod outside
+        1..:data:`GAITKIT_MAX_SAMP_PERIOD`; HTK stops at 1000000); an
+        unknown base kind; qualifiers that contradict each other; a
+        sampSize that does not fit the kind.
     """
     if len(raw) < HEADER_SIZE:
         raise HTKFormatError(f"truncated header: {len(raw)} of {HEADER_SIZE} bytes",
@@ -278,9 +286,10 @@ def _check_header(h: ParamHeader, path) -> None:
     if h.n_samples <= 0:
         raise HTKFormatError(f"nSamples is {h.n_samples}; HTK needs at least 1 "
                              "(wrong byte order or not an HTK file?)", path, offset=0)
-    if h.samp_period <= 0 or h.samp_period > MAX_SAMP_PERIOD:
-        raise HTKFormatError(f"sampPeriod is {h.samp_period} x 100 ns; HTK accepts 1.."
-                             f"{MAX_SAMP_PERIOD} (wrong byte order or not an HTK file?)",
+    if h.samp_period <= 0 or h.samp_period > GAITKIT_MAX_SAMP_PERIOD:
+        raise HTKFormatError(f"sampPeriod is {h.samp_period} x 100 ns; gaitkit accepts 1.."
+                             f"{GAITKIT_MAX_SAMP_PERIOD} (HTK 1..{MAX_SAMP_PERIOD}) "
+                             "(wrong byte order or not an HTK file?)",
                              path, offset=4)
     if h.samp_size <= 0 or h.samp_size > MAX_SAMP_SIZE:
         raise HTKFormatError(f"sampSize is {h.samp_size} bytes; HTK accepts 1.."
@@ -566,7 +575,31 @@ def _decode(header: ParamHeader, body, byte_order: str, path, verify_crc: bool) 
                 / np.float32(32767))
     else:
         data = payload.view(order + "f4").reshape(header.n_frames, dim).astype(np.float32)
+    if data.dtype.kind == "f":
+        _check_finite(data, header, path)
     return ParamFile(header, data, compression, crc)
+
+
+def _check_finite(data, header: ParamHeader, path) -> None:
+    """Refuse NaN and infinite values, naming the first frame that has one.
+
+    HTK reads them silently and trains NaN models from them (or a full
+    covariance that no longer inverts); every reader of gaitkit (the
+    training tools, decoding, evaluation) comes through here, so they
+    stop at the file and frame instead.
+    """
+    bad = ~np.isfinite(data)
+    if not bad.any():
+        return
+    frame, comp = (int(v) for v in np.argwhere(bad)[0])
+    if header.compressed:
+        # the value comes from the column's A/B and the frame's short
+        offset = HEADER_SIZE + header.samp_size * (4 + frame) + 2 * comp
+    else:
+        offset = HEADER_SIZE + header.samp_size * frame + (header.samp_size // data.shape[1]) * comp
+    raise HTKFormatError(f"component {comp} is {data[frame, comp]}; parameter files must "
+                         f"hold finite numbers ({int(bad.any(axis=1).sum())} frame(s) do not)",
+                         path, offset=offset, frame=frame)
 
 
 def _raise_truncated(header: ParamHeader, size: int, path):
@@ -612,8 +645,16 @@ def write_param(path, data, samp_period: int, parm_kind, *, compress: bool = Fal
 
     Raises
     ------
+    UsageError
+        A sample period outside 1..:data:`GAITKIT_MAX_SAMP_PERIOD`.
     ValueError
-        Data, period or kind that HTK could not read back.
+        Data or kind that HTK could not read back.
+
+    Warns
+    -----
+    GaitkitWarning
+        A sample period above HTK's :data:`MAX_SAMP_PERIOD` (below 10
+        frames/s): gaitkit reads the file, HTK's tools do not.
     """
     order = numpy_byte_order(byte_order)
     kind = parse_kind(parm_kind) if isinstance(parm_kind, str) else int(parm_kind)
@@ -626,8 +667,9 @@ def write_param(path, data, samp_period: int, parm_kind, *, compress: bool = Fal
         raise ValueError(f"cannot write parameter kind {kind}: {problem}")
     base = kind & BASEMASK
     samp_period = int(samp_period)
-    if not 0 < samp_period <= MAX_SAMP_PERIOD:
-        raise ValueError(f"samp_period {samp_period} x 100 ns is outside HTK's 1..{MAX_SAMP_PERIOD}")
+    if not 0 < samp_period <= GAITKIT_MAX_SAMP_PERIOD:
+        raise UsageError(f"{os.fspath(path)}: sample period {samp_period} x 100 ns is outside "
+                         f"1..{GAITKIT_MAX_SAMP_PERIOD} (10 s a frame)")
     arr = np.asarray(data)
     if arr.ndim == 1 and base == WAVEFORM:
         arr = arr[:, None]
@@ -642,10 +684,15 @@ def write_param(path, data, samp_period: int, parm_kind, *, compress: bool = Fal
     if total % _static_multiplier(kind):
         raise ValueError(f"{dim} columns cannot be split into the "
                          f"{_static_multiplier(kind)} blocks of {kind_name(kind)}")
+    with np.errstate(over="ignore"):        # beyond float32's range is inf, refused
+        bad = ~np.isfinite(np.asarray(arr, dtype=np.float32))
+    if bad.any():
+        # a file gaitkit's reader would refuse (and _C or int16 could not hold)
+        frame, comp = (int(v) for v in np.argwhere(bad)[0])
+        raise UsageError(f"{os.fspath(path)}: cannot write NaN or infinite values "
+                         f"(frame {frame}, component {comp} is {arr[frame, comp]})")
     if kind & HASCOMPX:
         values = arr.astype(np.float32)
-        if not np.all(np.isfinite(values)):
-            raise ValueError("cannot compress data with NaN or infinite values")
         A, B, shorts = compress_columns(values)
         payload = [np.concatenate([A, B]).astype(order + "f4"), shorts.astype(order + "i2")]
         samp_size, n_samples = 2 * dim, n_frames + 4
@@ -662,6 +709,10 @@ def write_param(path, data, samp_period: int, parm_kind, *, compress: bool = Fal
     if samp_size > MAX_SAMP_SIZE:
         raise ValueError(f"{dim} columns make {samp_size}-byte samples; HTK reads at most "
                          f"{MAX_SAMP_SIZE}")
+    if samp_period > MAX_SAMP_PERIOD:
+        warnings.warn(f"sample period above {MAX_SAMP_PERIOD} x 100 ns (below 10 frames/s): "
+                      "gaitkit reads these parameter files, HTK 3.4.1's tools refuse them",
+                      GaitkitWarning, stacklevel=2)
     header = ParamHeader(n_samples, samp_period, samp_size, kind)
     with atomic_write(path, "wb") as f:
         f.write(pack_header(header, byte_order=byte_order))

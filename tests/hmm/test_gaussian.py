@@ -93,3 +93,34 @@ def test_negative_shrinkage_is_refused(joint):
     mean, cov, _ = joint
     with pytest.raises(Exception, match="shrinkage must be >= 0"):
         conditional(Gaussian.from_covariance(mean, cov), [0], [1], shrinkage=-1.0)
+
+
+# ---------------------------------------------------------------- input checks
+
+def test_bank_refuses_an_indefinite_precision_built_in_code():
+    from gaitkit.errors import GaitkitError
+    from gaitkit.hmm.gaussian import IndefiniteCovarianceError
+    good = Gaussian.full([0.0, 0.0], np.eye(2))
+    bad = Gaussian.full([0.0, 0.0], np.array([[1.0, 2.0], [2.0, 1.0]]), gconst=1.0)
+    with pytest.raises(GaitkitError, match=r"Gaussian R\[3\]: the inverse covariance is not "
+                                           r"positive definite"):
+        GaussianBank([good, bad], labels=["R[2]", "R[3]"])
+    # also numpy's error type, for callers that name the state themselves
+    with pytest.raises(np.linalg.LinAlgError, match="Gaussian 1: the inverse covariance"):
+        GaussianBank([good, bad])
+    assert issubclass(IndefiniteCovarianceError, GaitkitError)
+
+
+@pytest.mark.parametrize("gaussian, message", [
+    (Gaussian.diagonal([0.0, np.nan], [1.0, 1.0]), r"Gaussian 0: the mean has a value that is "
+                                                    r"not finite"),
+    (Gaussian.diagonal([0.0, 0.0], [1.0, 0.0]), r"Gaussian 0: variance 1 is 0.0; variances "
+                                                 r"must be positive and finite"),
+    (Gaussian.diagonal([0.0, 0.0], [np.inf, 1.0]), r"variance 0 is inf"),
+    (Gaussian.full([0.0, 0.0], np.array([[1.0, np.nan], [np.nan, 1.0]])),
+     r"Gaussian 0: the inverse covariance has a value that is not finite"),
+])
+def test_bank_refuses_parameters_it_cannot_score(gaussian, message):
+    from gaitkit.errors import GaitkitError
+    with pytest.raises(GaitkitError, match=message):
+        GaussianBank([gaussian])

@@ -228,13 +228,16 @@ def test_irefc_is_scaled_int16(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     ((np.zeros((0, 3)), 100000, "USER"), "at least one frame"),
-    ((np.zeros((4, 3)), 0, "USER"), "samp_period 0"),
-    ((np.zeros((4, 3)), 2_000_000, "USER"), "samp_period 2000000"),
+    ((np.zeros((4, 3)), 0, "USER"), "sample period 0 "),
+    ((np.zeros((4, 3)), 100_000_001, "USER"), "sample period 100000001 "),
     ((np.zeros((4, 4)), 100000, "USER_D_A"), "4 columns cannot be split"),
     ((np.zeros((4, 2)), 100000, "USER_A"), "_A needs _D"),
     ((np.zeros((4, 1300)), 100000, "USER"), "5200-byte samples"),
     ((np.zeros((4, 2)), 100000, "WAVEFORM"), "one column"),
     ((np.array([[np.nan]]), 100000, "USER_C"), "NaN"),
+    ((np.array([[0.0, 1.0], [np.inf, 0.0]]), 100000, "USER"),
+     r"x.htk: cannot write NaN or infinite values \(frame 1, component 0 is inf\)"),
+    ((np.array([[1e39]]), 100000, "USER"), r"infinite values \(frame 0, component 0 is 1e\+39"),
 ])
 def test_writer_refuses_what_htk_could_not_read(tmp_path, args, message):
     with pytest.raises(ValueError, match=message):
@@ -292,7 +295,7 @@ def test_bad_crc(tmp_path):
     ((0, 100000, 4, 9), r"\(byte 0\): nSamples is 0"),
     ((-3, 100000, 4, 9), r"nSamples is -3"),
     ((1, 0, 4, 9), r"\(byte 4\): sampPeriod is 0"),
-    ((1, 1_000_001, 4, 9), r"sampPeriod is 1000001"),
+    ((1, 100_000_001, 4, 9), r"sampPeriod is 100000001 x 100 ns; gaitkit accepts"),
     ((1, 100000, 0, 9), r"\(byte 8\): sampSize is 0"),
     ((1, 100000, 5002, 9), r"sampSize is 5002"),
     ((1, 100000, 4, 13), r"\(byte 10\): bad parmKind 13 \(0o15\): base kind 13"),

@@ -228,21 +228,21 @@ def test_scorer_names_the_indefinite_gaussian():
         GaussianScorer(gs)
 
 
-def test_hrest_names_model_state_and_file_of_an_indefinite_covariance(tmp_path):
+def test_hrest_input_with_an_indefinite_covariance_is_refused_at_its_line(tmp_path):
     write_mmf(tmp_path / "walk", _indefinite_model_set())
-    with pytest.raises(GaitkitError, match=r"HRest: model 'walk' state 3 in file .*walk: "
-                                           r"the inverse covariance <INVCOVAR> is not "
-                                           r"positive definite"):
+    # refused when the file is read (file and line), before HRest's own check
+    with pytest.raises(GaitkitError, match=r"walk:\d+:1: model 'walk', stream 1: <INVCOVAR> 4 "
+                                           r"is not positive definite"):
         _run(run_hrest, ["-l", "walk", tmp_path / "walk", tmp_path / "none.htk"])
 
 
-def test_herest_names_the_macro_and_its_file(tmp_path):
+def test_herest_input_names_the_indefinite_macro_and_its_line(tmp_path):
     ms = _indefinite_model_set(macro=True)
     write_mmf(tmp_path / "walk", ms)
     assert "~i \"bad\"" in (tmp_path / "walk").read_text()
     (tmp_path / "list").write_text("walk\n")
-    with pytest.raises(GaitkitError, match=r"HERest: model 'walk' state 3 \(macro ~i \"bad\" "
-                                           r"in file .*walk\): the inverse covariance"):
+    with pytest.raises(GaitkitError, match=r"walk:\d+:1: macro ~i 'bad': <INVCOVAR> 4 is not "
+                                           r"positive definite"):
         _run(run_herest, ["-H", tmp_path / "walk", tmp_path / "list", tmp_path / "none.htk"])
 
 
