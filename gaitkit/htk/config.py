@@ -27,9 +27,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from gaitkit.errors import HTKFormatError
+from gaitkit.htk.deltas import MAX_REGRESSION_WINDOW
 
 __all__ = ["ConfigEntry", "Config", "read_config", "parse_config", "ParamConfig",
-           "param_config", "HTK_DEFAULTS"]
+           "param_config", "HTK_DEFAULTS", "INT_RANGES"]
 
 _MAX_INCLUDE_DEPTH = 15
 
@@ -42,6 +43,16 @@ HTK_DEFAULTS = {
     "SAVECOMPRESSED": False, "SAVEWITHCRC": True, "ZMEANSOURCE": False,
     "NATURALREADORDER": False, "NATURALWRITEORDER": False,
     "APPLYVFLOOR": False, "MINFORPROB": 10.0, "TRACE": 0,
+}
+
+#: Inclusive ranges of integer variables, checked when a tool reads them.
+#: HTK takes any integer for the regression windows (0 divides by zero; a
+#: huge one costs that many steps per frame, minutes of work before
+#: anything fails); gaitkit stops at the config line instead.
+INT_RANGES = {
+    "DELTAWINDOW": (1, MAX_REGRESSION_WINDOW),
+    "ACCWINDOW": (1, MAX_REGRESSION_WINDOW),
+    "THIRDWINDOW": (1, MAX_REGRESSION_WINDOW),
 }
 
 
@@ -376,12 +387,17 @@ class Config(Mapping):
         return e.value
 
     def get_int(self, key, default=None, *, module=None):
-        """An integer setting."""
+        """An integer setting (range-checked when :data:`INT_RANGES` has it)."""
         e = self._lookup(key, module)
         if e is None:
             return default
         if e.kind != "int":
             raise self._wrong_type(e, "an integer")
+        if e.name in INT_RANGES:
+            low, high = INT_RANGES[e.name]
+            if not low <= e.value <= high:
+                raise HTKFormatError(f"{e.name} = {e.value} is outside {low}..{high}",
+                                     e.path, line=e.line, column=e.column)
         return e.value
 
     def get_float(self, key, default=None, *, module=None):

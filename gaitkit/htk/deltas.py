@@ -27,7 +27,13 @@ from gaitkit.errors import HTKFormatError
 from gaitkit.htk import param as P
 
 __all__ = ["regression_deltas", "append_deltas", "zero_mean", "read_window",
-           "apply_windows", "convert_kind", "saved_kind"]
+           "apply_windows", "convert_kind", "saved_kind", "MAX_REGRESSION_WINDOW"]
+
+#: The widest regression half-width accepted, frames.  The regression
+#: costs one pass over the frames per offset; HTK takes any width, gaitkit
+#: stops here (8 s at 120 frames/s, far wider than any window in use)
+#: so that a typing error fails at once instead of running for minutes.
+MAX_REGRESSION_WINDOW = 1000
 
 
 def regression_deltas(c, window: int, *, simple: bool = False) -> np.ndarray:
@@ -42,15 +48,17 @@ def regression_deltas(c, window: int, *, simple: bool = False) -> np.ndarray:
     ----------
     c : array_like, shape (T, n)
     window : int
-        K, the half-width (HTK's DELTAWINDOW/ACCWINDOW/THIRDWINDOW), >= 1.
+        K, the half-width (HTK's DELTAWINDOW/ACCWINDOW/THIRDWINDOW), in
+        1..:data:`MAX_REGRESSION_WINDOW`.
     simple : bool
 
     Returns
     -------
     ndarray, shape (T, n), float32
     """
-    if int(window) != window or window < 1:
-        raise ValueError(f"regression window must be an integer >= 1, got {window!r}")
+    if int(window) != window or not 1 <= window <= MAX_REGRESSION_WINDOW:
+        raise ValueError(f"regression window must be an integer in 1..{MAX_REGRESSION_WINDOW}, "
+                         f"got {window!r}")
     window = int(window)
     x = np.asarray(c, dtype=np.float32)
     if x.ndim != 2:

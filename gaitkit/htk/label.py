@@ -415,29 +415,33 @@ def _decode(raw: bytes) -> str:
 
 
 def _tokens(line: bytes, lineno: int, ctx: _Ctx):
-    """Split one line into ``(is_number, value, column, raw, quoted)`` tokens.
+    """The tokens of one line, ``(is_number, value, column, raw, quoted)``, in turn.
 
     Strings follow HShell's ``ReadString``: a token starting with ``"`` or
     ``'`` runs to the matching quote (on the same line here), otherwise to
     the next white space; ``\\c`` is the character c and ``\\ooo`` an octal
     byte in both.  An unquoted token is a number when HLabel's
     ``IsNumeric`` says so.
+
+    A generator: each token is made when the parser asks for it, so a
+    50 MB line with a mistake near its start fails there, without first
+    holding a Python tuple for every token of the line (some 50 times
+    the line's size).
     """
     if b"\\" not in line and b'"' not in line and b"'" not in line:
-        return _plain_tokens(line, lineno, ctx)
-    out = []
+        yield from _plain_tokens(line, lineno, ctx)
+        return
     words = iter_words(line.decode("latin-1"), lineno, ctx, bad_octal=_BAD_OCTAL,
                        big_octal=_BIG_OCTAL)
     for text, quoted, col in words:
         raw = text.encode("latin-1")
         if not quoted and _is_numeric(raw):
-            out.append((True, _number(raw, lineno, col, ctx), col, raw, False))
+            yield (True, _number(raw, lineno, col, ctx), col, raw, False)
         else:
             if not quoted and raw[:1].isdigit():
                 raise ctx.error(f"malformed number {_decode(raw)!r} (a label name "
                                 f"must not begin with a digit)", lineno, col)
-            out.append((False, _decode(raw), col, raw, quoted))
-    return out
+            yield (False, _decode(raw), col, raw, quoted)
 
 
 _PLAIN_TOKEN = re.compile(rb"[^ \t\v\f]+")
@@ -445,18 +449,32 @@ _PLAIN_TOKEN = re.compile(rb"[^ \t\v\f]+")
 
 def _plain_tokens(line: bytes, lineno: int, ctx: _Ctx):
     """:func:`_tokens` for a line without quotes or escapes (the usual case)."""
-    out = []
     for m in _PLAIN_TOKEN.finditer(line):
         raw = m.group()
         col = m.start() + 1
         if _is_numeric(raw):
-            out.append((True, _number(raw, lineno, col, ctx), col, raw, False))
+            yield (True, _number(raw, lineno, col, ctx), col, raw, False)
         else:
             if raw[:1].isdigit():
                 raise ctx.error(f"malformed number {_decode(raw)!r} (a label name "
                                 f"must not begin with a digit)", lineno, col)
-            out.append((False, _decode(raw), col, raw, False))
-    return out
+            yield (False, _decode(raw), col, raw, False)
+
+
+class _Cursor:
+    """One token of look-ahead over :func:`_tokens` (``tok`` is None at the end)."""
+
+    __slots__ = ("_it", "tok", "last")
+
+    def __init__(self, tokens):
+        self._it = tokens
+        self.last = None
+        self.tok = next(tokens, None)
+
+    def take(self):
+        self.last = self.tok
+        self.tok = next(self._it, None)
+        return self.last
 
 
 def _number(raw: bytes, lineno: int, col: int, ctx: _Ctx):
@@ -486,48 +504,52 @@ def _score(tok, lineno, ctx) -> float:
     return value
 
 
-def _parse_line(toks, lineno, ctx) -> Label:
-    """One label line (HLabel's ``LoadHTKList`` body)."""
-    k = 0
+#: HLabel keeps the auxiliary labels of a line in arrays of 100 and stops
+#: at the 99th ("Too many auxiliary fields in label file").
+MAX_AUX_LABELS = 98
+
+
+def _parse_line(cur: _Cursor, lineno, ctx) -> Label:
+    """One label line (HLabel's ``LoadHTKList`` body), from its tokens."""
     start = end = None
     start_col = None
-    if toks[k][0]:
-        start = _time(toks[k][1], lineno, toks[k][2], ctx, "start")
-        start_col = toks[k][2]
-        k += 1
-        if k < len(toks) and toks[k][0]:
-            end = _time(toks[k][1], lineno, toks[k][2], ctx, "end")
-            k += 1
-    if k >= len(toks):
+    if cur.tok[0]:
+        tok = cur.take()
+        start = _time(tok[1], lineno, tok[2], ctx, "start")
+        start_col = tok[2]
+        if cur.tok is not None and cur.tok[0]:
+            tok = cur.take()
+            end = _time(tok[1], lineno, tok[2], ctx, "end")
+    if cur.tok is None:
         raise ctx.error("label name expected after the times", lineno,
-                        toks[-1][2] + len(toks[-1][3]))
-    if toks[k][0]:
-        raise ctx.error(f"label name expected, found the number {toks[k][3].decode()!r} "
-                        f"(at most two times may precede a name)", lineno, toks[k][2])
+                        cur.last[2] + len(cur.last[3]))
+    if cur.tok[0]:
+        raise ctx.error(f"label name expected, found the number {cur.tok[3].decode()!r} "
+                        f"(at most two times may precede a name)", lineno, cur.tok[2])
     if start is not None and end is not None and start > end:
         raise ctx.error(f"start time {start} > end time {end}", lineno, start_col)
-    name = toks[k][1]
+    tok = cur.take()
+    name = tok[1]
     if name == "":
-        raise ctx.error("empty label name", lineno, toks[k][2])
-    k += 1
+        raise ctx.error("empty label name", lineno, tok[2])
     score = None
-    if k < len(toks) and toks[k][0]:
-        score = _score(toks[k], lineno, ctx)
-        k += 1
+    if cur.tok is not None and cur.tok[0]:
+        score = _score(cur.take(), lineno, ctx)
     aux = []
-    while k < len(toks):
-        if toks[k][0]:
+    while cur.tok is not None:
+        tok = cur.take()
+        if tok[0]:
             raise ctx.error(f"auxiliary label name expected, found the number "
-                            f"{toks[k][3].decode()!r}", lineno, toks[k][2])
-        if toks[k][1] == "":
-            raise ctx.error("empty auxiliary label name", lineno, toks[k][2])
-        aux_name = toks[k][1]
-        k += 1
+                            f"{tok[3].decode()!r}", lineno, tok[2])
+        if tok[1] == "":
+            raise ctx.error("empty auxiliary label name", lineno, tok[2])
+        if len(aux) == MAX_AUX_LABELS:
+            raise ctx.error(f"more than {MAX_AUX_LABELS} auxiliary labels on one line "
+                            f"(HTK's limit)", lineno, tok[2])
         aux_score = None
-        if k < len(toks) and toks[k][0]:
-            aux_score = _score(toks[k], lineno, ctx)
-            k += 1
-        aux.append(_new(AuxLabel, name=aux_name, score=aux_score))
+        if cur.tok is not None and cur.tok[0]:
+            aux_score = _score(cur.take(), lineno, ctx)
+        aux.append(_new(AuxLabel, name=tok[1], score=aux_score))
     return _new(Label, start=start, end=end, name=name, score=score, aux=tuple(aux))
 
 
@@ -546,33 +568,38 @@ def _parse_lines(lines: Sequence[bytes], first_lineno: int, ctx: _Ctx) -> Transc
     blank_at = None
     for offset, line in enumerate(lines):
         lineno = first_lineno + offset
-        toks = _tokens(line, lineno, ctx)
-        if not toks:
+        cur = _Cursor(_tokens(line, lineno, ctx))
+        first = cur.tok
+        if first is None:
             if blank_at is None:
                 blank_at = lineno
             continue
         if blank_at is not None:
             raise ctx.error(f"text after the blank line {blank_at} (HTK ends a "
-                            f"transcription at a blank line)", lineno, toks[0][2])
-        first = toks[0]
+                            f"transcription at a blank line)", lineno, first[2])
         is_word = not first[0] and not first[4]
-        if is_word and first[3] == b"///":
-            if len(toks) > 1:
-                raise ctx.error("the alternative separator '///' must stand alone "
-                                "on its line", lineno, toks[1][2])
-            if current is None:
-                raise ctx.error("the alternative separator '///' comes before any "
-                                "label", lineno, first[2])
-            current = []
-            alternatives.append(current)
-            continue
-        if is_word and first[3] == b"." and len(toks) == 1:
-            raise ctx.error("'.' line outside a master label file entry "
-                            "(or with spaces around it)", lineno, first[2])
+        if is_word and first[3] in (b"///", b"."):
+            cur.take()
+            alone = cur.tok is None
+            if first[3] == b"///":
+                if not alone:
+                    raise ctx.error("the alternative separator '///' must stand alone "
+                                    "on its line", lineno, cur.tok[2])
+                if current is None:
+                    raise ctx.error("the alternative separator '///' comes before any "
+                                    "label", lineno, first[2])
+                current = []
+                alternatives.append(current)
+                continue
+            if alone:
+                raise ctx.error("'.' line outside a master label file entry "
+                                "(or with spaces around it)", lineno, first[2])
+            # a label named '.' followed by more: parse the line from its start
+            cur = _Cursor(_tokens(line, lineno, ctx))
         if current is None:
             current = []
             alternatives.append(current)
-        current.append(_parse_line(toks, lineno, ctx))
+        current.append(_parse_line(cur, lineno, ctx))
     return Transcription(tuple(tuple(a) for a in alternatives))
 
 
