@@ -3,9 +3,31 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import stat
 import tempfile
+import time
 
-__all__ = ["atomic_write", "read_text_or_none"]
+try:        # POSIX: a writer holds a lock on its temporary file while it writes
+    import fcntl
+except ImportError:     # pragma: no cover - Windows: stale temporaries are left alone
+    fcntl = None
+
+__all__ = ["atomic_write", "read_text_or_none", "remove_stale_temporaries",
+           "NEW_FILE_MODE", "STALE_AFTER"]
+
+#: Mode of a file that did not exist before (an existing file keeps its own).
+NEW_FILE_MODE = 0o644
+
+#: Seconds a temporary file must have been left untouched before another
+#: writer of the same target may remove it (and only when no process holds
+#: its lock): a temporary a live writer has only just created is never
+#: taken for a stale one.
+STALE_AFTER = 10.0
+
+
+def _temporary_prefix(path) -> str:
+    return "." + os.path.basename(path) + "."
 
 
 @contextlib.contextmanager
@@ -13,7 +35,13 @@ def atomic_write(path, mode="wb", encoding=None, newline=None):
     """Open a temporary file beside `path`; rename it over `path` on success.
 
     An exception inside the block (or an interrupted run) leaves the
-    previous `path` untouched and removes the temporary file.
+    previous `path` untouched and removes the temporary file.  A run that
+    was killed cannot remove its temporary (``.name.XXXX.tmp``); the next
+    write of the same `path` does, once no process holds it
+    (:func:`remove_stale_temporaries`).
+
+    A file that is replaced keeps its permission bits; a new one gets
+    :data:`NEW_FILE_MODE`.
 
     Parameters
     ----------
@@ -33,9 +61,17 @@ def atomic_write(path, mode="wb", encoding=None, newline=None):
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".",
-                               suffix=".tmp", dir=folder)
+    remove_stale_temporaries(path)
     try:
+        file_mode = stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        file_mode = NEW_FILE_MODE
+    fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=".tmp", dir=folder)
+    try:
+        if fcntl is not None:
+            # held until the file is closed or the process dies: while it is
+            # held, no other writer takes this temporary for a stale one
+            fcntl.flock(fd, fcntl.LOCK_EX)
         if mode == "w":
             f = os.fdopen(fd, "w", encoding=encoding or "utf-8", newline=newline)
         else:
@@ -44,12 +80,69 @@ def atomic_write(path, mode="wb", encoding=None, newline=None):
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
+        # after closing (Windows cannot rename an open file); the lock is
+        # gone now, but the file was just written, so it is not stale
+        os.chmod(tmp, file_mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def remove_stale_temporaries(path, *, older_than: float = STALE_AFTER) -> list:
+    """Remove the temporary files that killed writers of `path` left behind.
+
+    A temporary of `path` (``.name.XXXXXXXX.tmp`` beside it, as
+    :func:`atomic_write` makes them) is stale when it has not been
+    modified for `older_than` seconds and no process holds its lock:
+    :func:`atomic_write` locks its temporary for as long as it writes, and
+    the lock goes with the process, however it ends.  Temporaries of other
+    files, and those of writers still at work, are left alone.  Without
+    ``fcntl`` (Windows) nothing is removed.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The target file (it need not exist).
+    older_than : float, seconds
+
+    Returns
+    -------
+    list of str
+        The paths removed.
+    """
+    if fcntl is None:       # pragma: no cover - no way to tell a live writer's file
+        return []
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    pattern = re.compile(re.escape(_temporary_prefix(path)) + r"[A-Za-z0-9_]+\.tmp")
+    removed = []
+    now = time.time()
+    try:
+        entries = list(os.scandir(folder))
+    except FileNotFoundError:
+        return removed
+    for entry in entries:
+        if not pattern.fullmatch(entry.name):
+            continue
+        try:
+            if now - entry.stat(follow_symlinks=False).st_mtime < older_than:
+                continue
+            fd = os.open(entry.path, os.O_RDONLY)
+        except (FileNotFoundError, PermissionError):
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue            # its writer is still at work
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(entry.path)
+                removed.append(entry.path)
+        finally:
+            os.close(fd)
+    return removed
 
 
 def read_text_or_none(path):
