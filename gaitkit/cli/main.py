@@ -11,13 +11,18 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
+import time
+import warnings
+from dataclasses import dataclass, field
 
 import click
+from click.core import ParameterSource
 
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import GaitkitError, GaitkitWarning
 
-__all__ = ["cli", "COMMANDS"]
+__all__ = ["cli", "COMMANDS", "HTK_TOOLS", "GLOBAL_OPTIONS", "GlobalOption"]
 
 #: command name -> (module, attribute, one-line help)
 COMMANDS = {
@@ -45,8 +50,130 @@ COMMANDS = {
 }
 
 
+#: The HTK tool mirrors: their single-letter switches are HTK's (``-v`` is
+#: HRest's variance floor), so they take the global options' long forms only.
+HTK_TOOLS = frozenset(("hlist", "hcopy", "hhed", "hcompv", "hinit", "hrest", "herest",
+                       "hvite", "hresults", "hmgens"))
+
+
+def _set_log_level(settings):
+    quiet, verbose = settings.get("quiet", False), settings.get("verbose", 0)
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else
+                                         logging.INFO if verbose else logging.WARNING)
+    logging.basicConfig(format="gaitkit: %(message)s", stream=sys.stderr)
+    logging.getLogger("gaitkit").setLevel(level)
+
+
+@dataclass(frozen=True)
+class GlobalOption:
+    """An option of the root command that every command also takes, before
+    or after its name (``gaitkit -v train ...`` = ``gaitkit train -v ...``).
+
+    Parameters
+    ----------
+    decls : tuple of str
+        As for :class:`click.Option` (``("-v", "--verbose")``).
+    settings : dict
+        The other :class:`click.Option` arguments (``count``, ``is_flag``,
+        ``type``, ``help``).
+    apply : callable, optional
+        ``apply(settings)`` once the value is known, with the root
+        context's settings dict (e.g. to set the log level).
+    """
+    decls: tuple
+    settings: dict = field(default_factory=dict)
+    apply: object = None
+
+    def option(self, long_only=False):
+        """The click option for one command (None when it has no long name
+        and `long_only`)."""
+        decls = [d for d in self.decls if d.startswith("--")] if long_only else list(self.decls)
+        if not decls:
+            return None
+        return click.Option(decls, expose_value=False, callback=self._store,
+                            **self.settings)
+
+    def _store(self, ctx, param, value):
+        settings = ctx.find_root().ensure_object(dict)
+        source = ctx.get_parameter_source(param.name)
+        if source is None:      # click sets it after the callback in some versions
+            given = value not in (None, False, 0) and value != param.default
+        else:
+            given = source not in (ParameterSource.DEFAULT, ParameterSource.DEFAULT_MAP)
+        if param.name in settings and not given:
+            return value                      # the root's value stands
+        if param.name in settings and param.count:
+            settings[param.name] += value     # gaitkit -v train -v = -vv
+        elif param.name in settings and param.is_flag:
+            settings[param.name] = settings[param.name] or value
+        else:
+            settings[param.name] = value
+        if self.apply is not None:
+            self.apply(settings)
+        return value
+
+
+#: The options of every command (see :class:`GlobalOption`); one line adds one.
+GLOBAL_OPTIONS = (
+    GlobalOption(("-v", "--verbose"), {"count": True, "help": "More output (repeatable): "
+                                       "the time a command took, the warnings behind each "
+                                       "summary; -vv debug messages."},
+                 apply=_set_log_level),
+    GlobalOption(("-q", "--quiet"), {"is_flag": True, "help": "Errors only (no warnings, "
+                                     "no progress)."}, apply=_set_log_level),
+    GlobalOption(("--debug",), {"is_flag": True, "help": "Show tracebacks and Python's own "
+                                "warning format."}),
+)
+
+
+def _with_global_options(command, long_only=False):
+    """`command` with the options of :data:`GLOBAL_OPTIONS` (added once)."""
+    if getattr(command, "_gaitkit_global_options", False):
+        return command
+    for g in GLOBAL_OPTIONS:
+        opt = g.option(long_only)
+        if opt is not None:
+            command.params.append(opt)
+    command._gaitkit_global_options = True
+    return command
+
+
+def _settings(ctx) -> dict:
+    return ctx.find_root().obj or {}
+
+
+class _WarningPrinter:
+    """``warnings.showwarning`` for the command line: ``gaitkit: warning: ...``.
+
+    One line per warning, without Python's source line; ``-v`` adds the
+    warnings a summary stands for, ``-q`` drops them all and ``--debug``
+    keeps Python's format.
+    """
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None):
+        settings = _settings(self.ctx)
+        if settings.get("debug"):
+            click.echo(warnings.formatwarning(message, category, filename, lineno, line),
+                       err=True, nl=False)
+            return
+        if settings.get("quiet"):
+            return
+        if issubclass(category, GaitkitWarning):
+            lines = [f"gaitkit: warning: {message}"]
+        else:
+            lines = [f"gaitkit: warning: {message} ({category.__name__}, "
+                     f"{os.path.basename(filename)}:{lineno})"]
+        if settings.get("verbose") and len(getattr(message, "details", ())) > 1:
+            lines += [f"gaitkit:   {d}" for d in message.details]
+        click.echo("\n".join(lines), err=True)
+
+
 class LazyGroup(click.Group):
-    """A group whose commands are imported when used."""
+    """A group whose commands are imported when used; each command gets the
+    options of :data:`GLOBAL_OPTIONS`."""
 
     def list_commands(self, ctx):
         return sorted(COMMANDS)
@@ -68,11 +195,22 @@ class LazyGroup(click.Group):
             def missing(args):
                 raise click.ClickException(f"'gaitkit {name}' is not available in this build")
             return missing
-        return getattr(module, attr)
+        return _with_global_options(getattr(module, attr), long_only=name in HTK_TOOLS)
 
 
 class _Cli(LazyGroup):
     def invoke(self, ctx):
+        with warnings.catch_warnings():
+            warnings.showwarning = _WarningPrinter(ctx)
+            started = time.perf_counter()
+            try:
+                return self._invoke(ctx)
+            finally:
+                if _settings(ctx).get("verbose") and ctx.invoked_subcommand:
+                    click.echo(f"gaitkit: {ctx.invoked_subcommand}: "
+                               f"{time.perf_counter() - started:.2f} s", err=True)
+
+    def _invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except GaitkitError as exc:
@@ -93,18 +231,18 @@ class _Cli(LazyGroup):
 
 
 @click.group(cls=_Cli, context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("-v", "--verbose", count=True, help="More output (repeatable).")
-@click.option("-q", "--quiet", is_flag=True, help="Errors only.")
-@click.option("--debug", is_flag=True, help="Show tracebacks.")
 @click.version_option(package_name="gaitkit")
 @click.pass_context
-def cli(ctx, verbose, quiet, debug):
-    """gaitkit: HTK/HTS for motion capture and realtime gesture mapping."""
+def cli(ctx):
+    """gaitkit: HTK/HTS for motion capture and realtime gesture mapping.
+
+    The options below are also taken after a command's name (the HTK tool
+    mirrors take their long forms only: their letters are HTK's).
+    """
     ctx.ensure_object(dict)
-    ctx.obj.update(verbose=verbose, quiet=quiet, debug=debug)
-    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else
-                                         logging.INFO if verbose else logging.WARNING)
-    logging.basicConfig(level=level, format="gaitkit: %(message)s", stream=sys.stderr)
+
+
+_with_global_options(cli)
 
 
 if __name__ == "__main__":  # pragma: no cover

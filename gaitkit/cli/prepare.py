@@ -53,8 +53,11 @@ class _Progress:
     def __call__(self, done, total, name, status, message):
         if self.bar is not None:
             self.bar.update(1)
+        # each take left out or skipped is reported here, once, as it happens
         if status != "ok" and not self.quiet:
-            click.echo(f"\ngaitkit prepare: {name}: {status}: {message}", err=True)
+            # off the progress bar's line when there is one
+            lead = "\n" if self.bar is not None else ""
+            click.echo(f"{lead}gaitkit prepare: {name}: {status}: {message}", err=True)
 
     def close(self):
         if self.bar is not None:
@@ -185,14 +188,20 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     files = manifest["files"]
     n_test = sum(f["split"] == "test" for f in files)
     if not quiet:
-        click.echo(f"gaitkit prepare: {len(files)} takes ({sum(f['frames'] for f in files)} "
+        click.echo(f"gaitkit prepare: {_count(len(files), 'take')} "
+                   f"({sum(f['frames'] for f in files)} "
                    f"frames, {len(files) - n_test} train, {n_test} test) of "
                    f"{manifest['vec_size']} dims {manifest['parm_kind']} at "
                    f"{manifest['frame_rate']:.6g} fps into {out_dir}")
-        for e in manifest["excluded"]:
-            click.echo(f"gaitkit prepare: left out {e['name']}: {e['reason']}")
-        for e in manifest["failed"]:
-            click.echo(f"gaitkit prepare: skipped {e['source']}: {e['error']}")
+        left = [(len(manifest["excluded"]), "left out"), (len(manifest["failed"]), "skipped")]
+        if any(n for n, _ in left):
+            click.echo("gaitkit prepare: " + ", ".join(f"{_count(n, 'take')} {what}"
+                                                       for n, what in left if n)
+                       + " (reasons above)")
+
+
+def _count(n, noun):
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _recipe_defaults(ctx, config_path) -> dict:

@@ -32,6 +32,7 @@ import numpy as np
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.recipe.config import config_digest, load_config
+from gaitkit.warnlog import WarningLog
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES"]
 
@@ -100,15 +101,18 @@ class Backend:
                                    f"see {log_path}")
             return
         out = io.StringIO()
+        caught = WarningLog()       # every warning in the log, one line per kind shown
         try:
-            if tool == "hhed":
-                _run_hhed_inprocess(argv, out)
-            else:
-                module = __import__(f"gaitkit.cli.{tool}", fromlist=["run_" + tool])
-                getattr(module, "run_" + tool)(argv, out=out)
+            with caught:
+                if tool == "hhed":
+                    _run_hhed_inprocess(argv, out)
+                else:
+                    module = __import__(f"gaitkit.cli.{tool}", fromlist=["run_" + tool])
+                    getattr(module, "run_" + tool)(argv, out=out)
         finally:
             with atomic_write(log_path, "w") as log:
-                log.write(out.getvalue())
+                log.write(out.getvalue() + caught.text())
+        caught.reissue(see=log_path)
 
 
 def _run_hhed_inprocess(argv, out):
