@@ -35,6 +35,10 @@ MODES = ("batch", "reactive")
 def _segments(labels, model_set, samp_period):
     if any(lab.name.endswith("]") for lab in labels):
         return durations_from_alignment(labels, model_set, samp_period)
+    unknown = sorted({lab.name for lab in labels if lab.name not in model_set})
+    if unknown:
+        raise UsageError(f"no model named {', '.join(unknown)}; the model set has "
+                         f"{', '.join(sorted(model_set.hmms))}")
     return durations_from_transitions(labels, model_set)
 
 

@@ -146,3 +146,16 @@ def test_library_warnings_keep_their_stacklevel(tmp_path):
     with pytest.warns(GaitkitWarning, match="below 10 frames/s") as record:
         P.write_param(tmp_path / "slow.htk", np.zeros((2, 1)), 2_000_000, "USER")
     assert record[0].filename == __file__
+
+
+def test_synthesise_an_unknown_step_lists_the_models(tmp_path, monkeypatch):
+    from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
+    from gaitkit.recipe import synthesise as S
+
+    tm = np.array([[0, 1, 0], [0, 0.5, 0.5], [0, 0, 0]], dtype=float)
+    models = ModelSet(Options(vec_size=1, parm_kind="USER", cov_kind="DIAGC"),
+                      {n: HMM(n, [State([Stream([Mixture(1.0, Gaussian.diagonal([0.0], [1.0]))])])],
+                              tm) for n in ("R", "L")}, {})
+    monkeypatch.setattr(S, "load_model_dir", lambda d: (models, {"samp_period": 333333}, None))
+    result = run("synthesise", tmp_path, "--steps", "LRXR", "-o", tmp_path / "walk")
+    assert_gaitkit_error(result, r"no model named X; the model set has L, R$")

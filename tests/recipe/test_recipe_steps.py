@@ -290,6 +290,8 @@ def test_evaluate_rows_and_table(tiny, tmp_path):
         line = next(ln for ln in lines if ln.startswith(row["condition"]))
         assert f"{row['rot_deg']:.2f}" in line and f"{row['pos']:.3f}" in line
     assert "style classifier: chance 0.33" in lines[-1]
+    assert lines[-2].startswith("units: rot degrees; pos the skeleton's length unit")
+    assert "jerk reconstructed over real" in lines[-2]
     write_results(result, tmp_path / "r.json", tmp_path / "r.txt")
     assert json.loads((tmp_path / "r.json").read_text()) == json.loads(json.dumps(result))
     assert (tmp_path / "r.txt").read_text() == text
