@@ -116,20 +116,23 @@ def remove_stale_temporaries(path, *, older_than: float = STALE_AFTER) -> list:
         return []
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
-    pattern = re.compile(re.escape(_temporary_prefix(path)) + r"[A-Za-z0-9_]+\.tmp")
+    prefix = _temporary_prefix(path)
     removed = []
     now = time.time()
     try:
-        entries = list(os.scandir(folder))
+        # a plain listing and str.startswith: this runs before every write,
+        # in folders of thousands of parameter files
+        names = [n for n in os.listdir(folder) if n.startswith(prefix)]
     except FileNotFoundError:
         return removed
-    for entry in entries:
-        if not pattern.fullmatch(entry.name):
+    for name in names:
+        if not _TEMPORARY_TAIL.fullmatch(name, len(prefix)):
             continue
+        candidate = os.path.join(folder, name)
         try:
-            if now - entry.stat(follow_symlinks=False).st_mtime < older_than:
+            if now - os.lstat(candidate).st_mtime < older_than:
                 continue
-            fd = os.open(entry.path, os.O_RDONLY)
+            fd = os.open(candidate, os.O_RDONLY)
         except (FileNotFoundError, PermissionError):
             continue
         try:
@@ -138,11 +141,15 @@ def remove_stale_temporaries(path, *, older_than: float = STALE_AFTER) -> list:
             except OSError:
                 continue            # its writer is still at work
             with contextlib.suppress(FileNotFoundError):
-                os.unlink(entry.path)
-                removed.append(entry.path)
+                os.unlink(candidate)
+                removed.append(candidate)
         finally:
             os.close(fd)
     return removed
+
+
+#: What :func:`tempfile.mkstemp` puts after the prefix.
+_TEMPORARY_TAIL = re.compile(r"[A-Za-z0-9_]+\.tmp")
 
 
 def read_text_or_none(path):
