@@ -276,9 +276,9 @@ def format_table(result: dict) -> str:
              if "median_us" in r else f"{'':8s} {'':8s} {'':10s}")
         lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} {r['pos']:8.3f} {r['jerk']:6.2f} "
                      f"{r['style_acc']:6.2f} {t}")
-    lines.append(f"units: rot degrees; pos the skeleton's length unit (that of its BVH "
-                 f"offsets: cm for the walker and the Bandai takes); jerk reconstructed over "
-                 f"real (1 = as smooth); style fraction of takes recognised")
+    lines.append("units: rot degrees; pos the skeleton's length unit (that of its BVH "
+                 "offsets: cm for the walker and the Bandai takes); jerk reconstructed over "
+                 "real (1 = as smooth); style fraction of takes recognised")
     lines.append(f"style classifier: chance {result['chance']:.2f}, on the real legs "
                  f"{result['real_legs_style_acc']:.2f} ({len(result['test_takes'])} test takes)")
     return "\n".join(lines) + "\n"
