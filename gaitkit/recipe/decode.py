@@ -59,7 +59,8 @@ def _network(model_set, labels, kind, corpus_dir=None, manifest=None):
         return free_loop(model_set, labels)
     if kind == "grammar":
         from gaitkit.decode.network import from_lattice
-        from gaitkit.htk.network import compile_grammar, read_dict, read_grammar
+        from gaitkit.htk.grammar import compile_grammar, read_grammar
+        from gaitkit.htk.dictionary import read_dict
         lists = manifest["lists"]
         lattice = compile_grammar(read_grammar(os.path.join(corpus_dir, lists["grammar"])))
         return from_lattice(lattice, read_dict(os.path.join(corpus_dir, lists["dict"])),
@@ -76,7 +77,7 @@ def _htk_offline(model_dir, corpus_dir, manifest, files, work):
     os.makedirs(work, exist_ok=True)
     lists = manifest["lists"]
     wdnet = os.path.join(work, "wdnet")
-    backend.run("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
+    backend.run_command("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
                            wdnet], os.path.join(work, "hparse.log"))
     scp = os.path.join(work, "decode.scp")
     from gaitkit.fileio import atomic_write
@@ -84,7 +85,7 @@ def _htk_offline(model_dir, corpus_dir, manifest, files, work):
         fh.write("".join(os.path.abspath(os.path.join(corpus_dir, f["param"])) + "\n"
                          for f in files))
     out = os.path.join(work, "states.mlf")
-    backend.run("hvite", ["-A", "-D", "-T", "1", "-f", "-H", os.path.join(model_dir, "hmmdefs"),
+    backend.run_command("hvite", ["-A", "-D", "-T", "1", "-f", "-H", os.path.join(model_dir, "hmmdefs"),
                           "-S", scp, "-i", out, "-w", wdnet,
                           os.path.join(corpus_dir, lists["dict"]),
                           os.path.join(model_dir, "models.list")],

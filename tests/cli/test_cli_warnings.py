@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from gaitkit.cli import main
 from gaitkit.errors import GaitkitWarning
 from gaitkit.htk import param as P
+from gaitkit.recipe import train
 from gaitkit.recipe.train import Backend
 
 
@@ -40,26 +41,32 @@ def test_quiet_drops_warnings_and_debug_keeps_pythons_format(tmp_path, slow_para
     assert "GaitkitWarning: sample period above" in debug and ".py:" in debug
 
 
+class ProbeOptions:
+    """The options of a stand-in tool that warns once per state, as HRest does."""
+
+
+def _run_probe(options, out=None):
+    out.write("probe ran\n")
+    for k, ridge in ((2, 0.005), (3, 0.02), (4, 0.01)):
+        warnings.warn(f"HRest: R[{k}]: covariance regularised with {ridge:g} x variance "
+                      "floor", GaitkitWarning, stacklevel=2)
+
+
 @pytest.fixture()
 def warning_tool(monkeypatch):
-    """A tool 'probe' that warns once per state, as HRest does, for Backend and the CLI."""
-    def run_probe(argv, out=None):
-        out.write("probe ran\n")
-        for k, ridge in ((2, 0.005), (3, 0.02), (4, 0.01)):
-            warnings.warn(f"HRest: R[{k}]: covariance regularised with {ridge:g} x variance "
-                          "floor", GaitkitWarning, stacklevel=2)
-    module = types.ModuleType("gaitkit.cli.probe")
-    module.run_probe = run_probe
-
+    """'gaitkit probe LOG': the gaitkit backend runs the stand-in tool as a stage."""
     import click
 
     @click.command("probe")
     @click.argument("log")
     def probe(log):
-        Backend("gaitkit").run("probe", [], log)
+        Backend("gaitkit").run(ProbeOptions(), log)
+
+    module = types.ModuleType("gaitkit_test_probe")
     module.probe = probe
-    monkeypatch.setitem(sys.modules, "gaitkit.cli.probe", module)
-    monkeypatch.setitem(main.COMMANDS, "probe", ("gaitkit.cli.probe", "probe", "Probe."))
+    monkeypatch.setitem(train.GAITKIT_TOOLS, ProbeOptions, _run_probe)
+    monkeypatch.setitem(sys.modules, "gaitkit_test_probe", module)
+    monkeypatch.setitem(main.COMMANDS, "probe", ("gaitkit_test_probe", "probe", "Probe."))
     return module
 
 
