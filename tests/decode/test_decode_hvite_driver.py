@@ -51,12 +51,15 @@ def test_the_beam_is_widened_until_a_path_survives(decode_dir, tmp_path):
 
 def test_a_frame_no_state_can_output_is_named(decode_dir, tmp_path):
     pf = read_param(TAKES[1])
-    data = pf.data.copy()
-    data[40, 3] = np.nan
     path = tmp_path / "nan.htk"
-    write_param(path, data, pf.header.samp_period, pf.parm_kind)
-    with pytest.raises(HTKFormatError, match=r"no state of the models can output this frame "
-                                             r"\(non-finite value\(s\) in dimension\(s\) \[3\]\)"
+    header = write_param(path, pf.data, pf.header.samp_period, pf.parm_kind)
+    # the NaN put on disk (write_param refuses it); the reader stops at it
+    raw = bytearray(path.read_bytes())
+    at = 12 + header.samp_size * 40 + 4 * 3
+    raw[at:at + 4] = np.array([np.nan], ">f4").tobytes()
+    path.write_bytes(bytes(raw))
+    with pytest.raises(HTKFormatError, match=rf"nan.htk \(byte {at}, frame 40\): component 3 "
+                                             r"is nan; parameter files must hold finite"
                        ) as info:
         hvite.run(_options(data_files=(str(path),), out_mlf=str(tmp_path / "o.mlf")))
     assert info.value.frame == 40 and info.value.path == str(path)
