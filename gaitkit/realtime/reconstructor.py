@@ -35,6 +35,8 @@ import numpy as np
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.mocap import features as F
+from gaitkit.mocap.bvh import Motion, read_bvh
 from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
@@ -585,3 +587,43 @@ class Reconstructor:
                                f"{len(inputs)} input frames")
         return np.stack([f.values for f in frames]) if frames else \
             np.zeros((0, self.output_dim)), frames
+
+    # -- input vectors from a BVH take ----------------------------------------
+    def input_frames(self, bvh) -> np.ndarray:
+        """The input vectors of a BVH take, in the order :meth:`push` takes them.
+
+        The features the model was trained on (the corpus' feature spec:
+        each input joint's rotation vector, radians), columns
+        :attr:`input_names`; a take at another frame rate is resampled to
+        :attr:`frame_rate` first, as ``gaitkit prepare`` would.  The whole
+        take is returned, uncropped.
+
+        Parameters
+        ----------
+        bvh : str, os.PathLike or Motion
+            A BVH file, or a take already read
+            (:func:`gaitkit.mocap.bvh.read_bvh`), with the corpus' skeleton.
+
+        Returns
+        -------
+        ndarray, shape (T, input_dim), float64
+            T frames at :attr:`frame_rate`.
+
+        Raises
+        ------
+        UsageError
+            The take's skeleton is not the corpus' (names the first
+            missing joint).
+        """
+        motion = bvh if isinstance(bvh, Motion) else read_bvh(bvh)
+        features = (self.manifest["features"] if isinstance(self.manifest, dict)
+                    else self.manifest.features)
+        spec = features if isinstance(features, F.FeatureSpec) else \
+            F.FeatureSpec.from_dict(features)
+        if motion.skeleton.names != spec.skeleton.names:
+            missing = [j for j in spec.joints if j not in motion.skeleton.names]
+            raise UsageError(f"take {motion.name or '<motion>'} has another skeleton than the "
+                             f"model's corpus" + (f" (no joint {missing[0]})" if missing else ""))
+        if abs(motion.fps - self.frame_rate) > 1e-3 * self.frame_rate:
+            motion = F.resample(motion, self.frame_rate)
+        return F.extract_features(motion, spec)[:, self.in_static]
