@@ -108,24 +108,32 @@ class _Progress:
 @click.option("--save-bvh", is_flag=True, help="Also write the takes as used to bvh/.")
 @click.option("--reference", type=click.Path(exists=True, dir_okay=False),
               help="JSON of exp-map branch reference vectors per joint.")
+@click.option("--force", is_flag=True,
+              help="Prepare even when the inputs and settings are unchanged, and overwrite "
+                   "a corpus made with other settings.")
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
               help="Recipe file (TOML): its [corpus] and [synthetic] settings stand for "
                    "the options above that are not given.")
 @click.pass_context
 def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, joints,
             input_joints, output_joints, preset, roles, root, deltas, accels, delta_window,
-            acc_window, windows, test_pattern, keep_going, save_bvh, reference, config_path):
+            acc_window, windows, test_pattern, keep_going, save_bvh, reference, force,
+            config_path):
     """Turn BVH files (or the synthetic walker) into an HTK corpus.
 
-    INPUTS are BVH files or folders of them.
+    INPUTS are BVH files or folders of them.  An OUTPUT made from the same
+    inputs (by content) and settings is left as it is; one made with other
+    settings is refused unless --force is given.
 
     \b
     Examples:
     gaitkit prepare takes/ -o out/corpus --test-pattern '*_002'
     gaitkit prepare --synthetic --styles normal,proud --takes 3 -o out/corpus
     """
-    from gaitkit.recipe.prepare import PrepareConfig, collect_inputs, prepare_corpus, \
-        prepare_synthetic
+    from gaitkit.recipe.prepare import MANIFEST_VERSION, PrepareConfig, collect_inputs, \
+        prepare_corpus, prepare_synthetic
+    from gaitkit.recipe.prepare_stamp import check_corpus, forget_record, prepare_record, \
+        write_record
 
     quiet = bool(ctx.obj and ctx.obj.get("quiet"))
     if config_path is not None:
@@ -175,10 +183,18 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     except (UsageError, HTKFormatError, OSError) as exc:
         raise click.UsageError(str(exc))
 
-    if synthetic:
-        total = len(style_list or synthetic_styles()) * takes
-    else:
-        total = len(collect_inputs(inputs))
+    sources = [] if synthetic else collect_inputs(inputs)
+    walker = dict(styles=list(style_list or synthetic_styles()), takes=takes, seed=seed,
+                  seconds=seconds, fps=fps or 30.0) if synthetic else None
+    record = prepare_record(config, sources, synthetic=walker, version=MANIFEST_VERSION)
+    status = check_corpus(out_dir, record, force=force)
+    if status == "unchanged" and not force:
+        if not quiet:
+            click.echo(f"gaitkit prepare: {out_dir} is up to date (the same inputs and "
+                       f"settings made it); nothing prepared (--force prepares it again)")
+        return
+    forget_record(out_dir)
+    total = len(walker["styles"]) * takes if synthetic else len(sources)
     bar = _Progress(total, quiet)
     try:
         if synthetic:
@@ -188,6 +204,7 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
             manifest = prepare_corpus(list(inputs), out_dir, config, progress=bar)
     finally:
         bar.close()
+    write_record(out_dir, record)
     files = manifest["files"]
     n_test = sum(f["split"] == "test" for f in files)
     if not quiet:
@@ -196,11 +213,22 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
                    f"frames, {len(files) - n_test} train, {n_test} test) of "
                    f"{manifest['vec_size']} dims {manifest['parm_kind']} at "
                    f"{manifest['frame_rate']:.6g} fps into {out_dir}")
+        click.echo(f"gaitkit prepare: {_STATUS[status]}")
         left = [(len(manifest["excluded"]), "left out"), (len(manifest["failed"]), "skipped")]
         if any(n for n, _ in left):
             click.echo("gaitkit prepare: " + ", ".join(f"{_count(n, 'take')} {what}"
                                                        for n, what in left if n)
                        + " (reasons above)")
+
+
+#: what a run did, by :func:`gaitkit.recipe.prepare_stamp.check_corpus`'s answer
+_STATUS = {
+    "new": "a new corpus",
+    "inputs changed": "the inputs changed since the corpus was made: prepared again",
+    "incomplete": "the corpus had lost files: prepared again",
+    "forced": "overwrote the corpus made with other settings (--force)",
+    "unchanged": "prepared again (--force); the inputs and settings were unchanged",
+}
 
 
 def _count(n, noun):

@@ -175,8 +175,9 @@ def test_cli_synthetic_and_flags(tmp_path):
     assert r.exit_code == 2 and "unknown style(s) zombie" in r.output
     r = runner.invoke(prepare_cmd, ["-o", str(out)])
     assert r.exit_code == 2 and "give BVH files or folders, or --synthetic" in r.output
+    # (another folder: gaitkit prepare refuses to overwrite a corpus made with other settings)
     r = runner.invoke(prepare_cmd, ["--synthetic", "--joints", "Nope", "--styles", "normal",
-                                    "-o", str(out)])
+                                    "-o", str(tmp_path / "other")])
     assert r.exit_code != 0 and "joints not in the skeleton: Nope" in str(r.exception)
 
 
