@@ -130,8 +130,8 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     gaitkit prepare takes/ -o out/corpus --test-pattern '*_002'
     gaitkit prepare --synthetic --styles normal,proud --takes 3 -o out/corpus
     """
-    from gaitkit.recipe.prepare import MANIFEST_VERSION, PrepareConfig, collect_inputs, \
-        prepare_corpus, prepare_synthetic
+    from gaitkit.recipe.prepare import PrepareConfig, collect_inputs, prepare_corpus, \
+        prepare_synthetic
     from gaitkit.recipe.prepare_stamp import check_corpus, forget_record, prepare_record, \
         write_record
 
@@ -186,7 +186,7 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     sources = [] if synthetic else collect_inputs(inputs)
     walker = dict(styles=list(style_list or synthetic_styles()), takes=takes, seed=seed,
                   seconds=seconds, fps=fps or 30.0) if synthetic else None
-    record = prepare_record(config, sources, synthetic=walker, version=MANIFEST_VERSION)
+    record = prepare_record(config, sources, synthetic=walker)
     status = check_corpus(out_dir, record, force=force)
     if status == "unchanged" and not force:
         if not quiet:

@@ -55,7 +55,7 @@ def _sha256(path) -> str:
     return h.hexdigest()
 
 
-def prepare_record(config, sources=(), synthetic=None, version=None) -> PrepareRecord:
+def prepare_record(config, sources=(), synthetic=None) -> PrepareRecord:
     """The record of preparing `sources` (BVH paths) or the walker with `config`.
 
     Parameters
@@ -65,8 +65,6 @@ def prepare_record(config, sources=(), synthetic=None, version=None) -> PrepareR
         The BVH files (folders already expanded).
     synthetic : dict, optional
         The walker's settings (styles, takes, seed, seconds, fps).
-    version : int, optional
-        The manifest version the run writes (a newer gaitkit reprepares).
     """
     # keep_going decides only what happens to unreadable inputs (hashed anyway)
     settings = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
@@ -75,7 +73,6 @@ def prepare_record(config, sources=(), synthetic=None, version=None) -> PrepareR
         # what the windows are, not where their files are
         settings["windows"] = [list(map(float, w)) for w in config.window_coefficients()]
     settings["synthetic"] = synthetic
-    settings["manifest_version"] = version
     inputs = [[os.path.abspath(p), _sha256(p)] for p in sources]
     return PrepareRecord(_json_value(settings), inputs)
 
