@@ -200,6 +200,9 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
     lag = d["lag"] if lag is None else lag
     if lag and strategy != "fixed-lag":
         raise click.UsageError("--lag needs --strategy fixed-lag")
+    if strategy == "fixed-lag" and not lag:
+        # a lag of 0 would decide every frame as viterbi does, silently
+        raise click.UsageError("--strategy fixed-lag needs --lag N (N >= 1 frames of delay)")
     result = decode_corpus(model_dir, corpus_dir, split=split, strategy=strategy, lag=lag,
                            mask=mask, network=network or d["network"], out_mlf=out_mlf,
                            backend=backend)

@@ -161,3 +161,10 @@ def test_synthesise_mlpg_is_the_old_name_of_covariance(tmp_path):
     res = run("synthesise", tmp_path, "--mlpg", "diag", "--steps", "LR", "-o", tmp_path / "w")
     assert "gaitkit: warning: --mlpg is deprecated; use --covariance" in res.stderr
     assert "--mlpg" not in run("synthesise", "--help").stdout
+
+
+def test_decode_fixed_lag_needs_a_lag(tmp_path):
+    res = run("decode", tmp_path, tmp_path, "--strategy", "fixed-lag")
+    assert res.exit_code == 2
+    assert "gaitkit: error: --strategy fixed-lag needs --lag N (N >= 1 frames of delay)" in \
+        res.stderr

@@ -129,7 +129,8 @@ def test_decode_happy_path(tiny, tmp_path):
     mlf, js = tmp_path / "rec.mlf", tmp_path / "rec.json"
     res = ok(run("decode", tiny.models, tiny.corpus, "--strategy", "fixed-lag", "--lag", "2",
                  "-i", mlf, "--json", js))
-    assert res.stdout.startswith("fixed-lag L=2 (input dims, 3 takes): state agreement with the offline alignment ")
+    assert res.stdout.startswith("fixed-lag L=2 (input dims, 3 takes): state agreement with "
+                                 "the offline alignment ")
     figures = json.loads(js.read_text())
     assert figures["strategy"] == "fixed-lag" and figures["lag"] == 2
     assert f"Acc={figures['percent_accuracy']:.2f}" in res.stdout
