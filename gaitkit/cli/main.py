@@ -197,7 +197,10 @@ class LazyGroup(click.Group):
             def missing(args):
                 raise click.ClickException(f"'gaitkit {name}' is not available in this build")
             return missing
-        return _with_global_options(getattr(module, attr), long_only=name in HTK_TOOLS)
+        command = getattr(module, attr)
+        # the listing of gaitkit --help says what COMMANDS says
+        command.short_help = command.short_help or help_text
+        return _with_global_options(command, long_only=name in HTK_TOOLS)
 
 
 class _Cli(PrefixedErrors, LazyGroup):
