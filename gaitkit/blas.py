@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import os
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from gaitkit.errors import UsageError
 
 __all__ = ["DEFAULT_THREADS", "ENV_VAR", "resolve_threads", "limit_threads",
-           "use_threads"]
+           "use_threads", "current_threads"]
 
 #: BLAS threads when nothing else is asked for.
 DEFAULT_THREADS = 1
@@ -115,3 +115,16 @@ def use_threads(threads=None):
     count = resolve_threads(threads)
     threadpool_limits(limits=count, user_api="blas")
     return count
+
+
+def current_threads():
+    """The BLAS thread limit in force now (what a model folder records).
+
+    Returns
+    -------
+    int or None
+        The largest limit among the loaded BLAS libraries; ``None`` when
+        none is loaded yet.
+    """
+    counts = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+    return max(counts) if counts else None

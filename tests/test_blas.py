@@ -50,3 +50,10 @@ def test_use_threads_sets_the_process_limit():
     finally:
         for n in before:
             use_threads(n)
+
+
+def test_current_threads_reports_the_limit_in_force():
+    from gaitkit.blas import current_threads
+    np.ones((2, 2)) @ np.ones((2, 2))
+    with limit_threads(1):
+        assert current_threads() == 1

@@ -11,16 +11,30 @@ median of ``--repeat`` iterations (E-step + M-step) is printed.
 For scale (issue 4): HTK 3.4.1's HERest takes about 0.67 s per iteration
 on this set on a 2-core machine; the target is 0.22 s or less.
 
-Usage: ``python tools/bench_herest.py [--repeat 5] [--diag]``.  Exits 0
-with a message when the corpus is absent.
+Whole processes (issue 12): ``--tools`` writes the corpus as HTK files
+(USER_D_A parameter files, an MLF, a 5-state full-covariance prototype,
+``vFloors`` from ``gaitkit hcompv -f 0.01``) into a temporary folder and
+times ``gaitkit hinit``, ``gaitkit hrest`` (from HInit's model) and one
+``gaitkit herest`` iteration over the corpus listed 10 times, each as a
+whole process with start-up included, median of ``--proc-repeat`` runs.
+When ``HTK_BIN`` names a folder with HTK 3.4.1's HInit, HRest and HERest,
+the same commands are timed with HTK in the same run (alternating, so
+both see the same load) and the ratios HTK / gaitkit printed.  Both tools
+start HRest and HERest from the same (HTK's when present) models.
+
+Usage: ``python tools/bench_herest.py [--repeat 5] [--diag] [--tools
+[--proc-repeat 3]]``.  Exits 0 with a message when the corpus is absent.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 # One BLAS thread: on a shared 2-core machine OpenBLAS's threads make the
@@ -106,6 +120,146 @@ def initial_models(takes, dim, full, hinit_iters=0):
     return ms, var_floor
 
 
+def write_htk_corpus(root, takes, dim, full, samp_period, repeat_list=10):
+    """The corpus as HTK files under `root` (for whole-process timing)."""
+    from gaitkit.htk.param import write_param
+    os.makedirs(os.path.join(root, "param"))
+    paths = []
+    with open(os.path.join(root, "steps.mlf"), "w") as mlf:
+        mlf.write("#!MLF!#\n")
+        for name, x, _, steps in takes:
+            path = os.path.join("param", name + ".htk")
+            write_param(os.path.join(root, path), x, samp_period, "USER_D_A")
+            paths.append(path)
+            mlf.write(f'"*/{name}.lab"\n')
+            for s, e, label in steps:
+                mlf.write(f"{s * samp_period} {e * samp_period} {label}\n")
+            mlf.write(".\n")
+    with open(os.path.join(root, "train.scp"), "w") as f:
+        f.write("\n".join(paths) + "\n")
+    with open(os.path.join(root, "train10.scp"), "w") as f:
+        f.write("\n".join(paths * repeat_list) + "\n")
+    with open(os.path.join(root, "models.list"), "w") as f:
+        f.write("L\nR\n")
+    with open(os.path.join(root, "train.cfg"), "w") as f:
+        f.write("APPLYVFLOOR = T\n")
+    kind = "FullC" if full else "DiagC"
+    zeros = " ".join(["0.0"] * dim)
+    with open(os.path.join(root, "proto"), "w") as f:
+        f.write(f"~o <VecSize> {dim} <USER_D_A> <NullD> <{kind}>\n~h \"proto\"\n"
+                "<BeginHMM>\n<NumStates> 7\n")
+        for k in range(2, 7):
+            f.write(f"<State> {k}\n<Mean> {dim}\n {zeros}\n")
+            if full:
+                f.write(f"<InvCovar> {dim}\n")
+                for i in range(dim):
+                    f.write(" " + " ".join(["1.0"] + ["0.0"] * (dim - i - 1)) + "\n")
+            else:
+                f.write(f"<Variance> {dim}\n " + " ".join(["1.0"] * dim) + "\n")
+        f.write("<TransP> 7\n")
+        for i in range(7):
+            row = [0.0] * 7
+            if i == 0:
+                row[1] = 1.0
+            elif i < 6:
+                row[i], row[i + 1] = 0.6, 0.4
+            f.write(" " + " ".join(f"{v:.1f}" for v in row) + "\n")
+        f.write("<EndHMM>\n")
+
+
+def _run(argv, cwd):
+    t = time.perf_counter()
+    proc = subprocess.run(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True)
+    seconds = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_herest: {' '.join(argv)} failed:\n{proc.stdout[-2000:]}")
+    return seconds, proc.stdout
+
+
+def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None):
+    """Whole-process seconds of hinit/hrest/herest, gaitkit and (optionally) HTK."""
+    import re
+    root = tempfile.mkdtemp(prefix="bench_herest_", dir=workdir)
+    try:
+        write_htk_corpus(root, takes, dim, full, samp_period)
+        gk = [sys.executable, "-m", "gaitkit.cli.main"]
+        os.makedirs(os.path.join(root, "hcompv"))
+        _run(gk + ["hcompv", "-C", "train.cfg", "-f", "0.01", "-m", "-S", "train.scp",
+                   "-M", "hcompv", "proto"], root)
+        kind = "<FullC>" if full else "<DiagC>"
+        with open(os.path.join(root, "hcompv", "vFloors")) as f:
+            floors = f.read()
+        with open(os.path.join(root, "macros"), "w") as f:
+            f.write(f"~o <VecSize> {dim} <USER_D_A> {kind}\n{floors}")
+        tools = {"gaitkit": {"hinit": gk + ["hinit"], "hrest": gk + ["hrest"],
+                             "herest": gk + ["herest"]}}
+        if htk_bin:
+            tools["HTK"] = {t: [os.path.join(htk_bin, n)] for t, n in
+                            (("hinit", "HInit"), ("hrest", "HRest"), ("herest", "HERest"))}
+        common = ["-A", "-T", "1", "-C", "train.cfg", "-I", "steps.mlf", "-H", "macros"]
+        # the models HRest and HERest start from: HTK's when present
+        first = "HTK" if htk_bin else "gaitkit"
+        for who in tools:
+            for name in ("L", "R"):
+                os.makedirs(os.path.join(root, who, "hinit"), exist_ok=True)
+                os.makedirs(os.path.join(root, who, "hrest"), exist_ok=True)
+        argvs = {
+            "hinit": lambda who: common + ["-S", "train.scp", "-l", "L", "-o", "L",
+                                           "-M", f"{who}/hinit", "proto"],
+            "hrest": lambda who: common + ["-S", "train.scp", "-l", "L",
+                                           "-M", f"{who}/hrest", f"{first}/hinit/L"],
+            "herest": lambda who: common + ["-S", "train10.scp", "-H", f"{first}/hrest/L",
+                                            "-H", f"{first}/hrest/R", "-M", f"{who}/hmm1",
+                                            "models.list"],
+        }
+        # inputs of hrest/herest from the first tool (untimed)
+        for name in ("L", "R"):
+            _run(tools[first]["hinit"] + common + ["-S", "train.scp", "-l", name, "-o", name,
+                                                   "-M", f"{first}/hinit", "proto"], root)
+            _run(tools[first]["hrest"] + common + ["-S", "train.scp", "-l", name,
+                                                   "-M", f"{first}/hrest",
+                                                   f"{first}/hinit/{name}"], root)
+        for who in tools:
+            os.makedirs(os.path.join(root, who, "hmm1"), exist_ok=True)
+        results = {}
+        for tool in ("hinit", "hrest", "herest"):
+            for _ in range(repeat):
+                for who in tools:
+                    sec, out = _run(tools[who][tool] + argvs[tool](who), root)
+                    results.setdefault((who, tool), []).append(sec)
+                    if tool == "hrest":
+                        its = re.findall(r"iter(?:ation)? (\d+)", out)
+                        results[(who, "hrest iterations")] = its[-1] if its else "?"
+        try:
+            load = " (1-minute load average %.1f on %d cores)" % (os.getloadavg()[0],
+                                                                   os.cpu_count())
+        except OSError:
+            load = ""
+        print(f"whole processes, median of {repeat}{load}:")
+        for tool in ("hinit", "hrest", "herest"):
+            parts = []
+            for who in tools:
+                parts.append(f"{who} {statistics.median(results[(who, tool)]):.2f} s")
+            line = f"  {tool:7s} " + ", ".join(parts)
+            if htk_bin:
+                ratio = (statistics.median(results[("HTK", tool)])
+                         / statistics.median(results[("gaitkit", tool)]))
+                line += f"; HTK / gaitkit = {ratio:.2f}x"
+            if tool == "hrest":
+                line += " (stopped at iteration " + ", ".join(
+                    f"{who} {results[(who, 'hrest iterations')]}" for who in tools) + ")"
+            if tool == "herest":
+                line += " (one iteration, corpus listed 10 times)"
+            print(line)
+        return results
+    finally:
+        if workdir is None:
+            shutil.rmtree(root, ignore_errors=True)
+        else:
+            print(f"the files are kept in {root}")
+
+
 def one_iteration(ms, takes, var_floor):
     from gaitkit.train.herest import collect, reestimate
     acc = collect(ms, ((name, x, labels) for name, x, labels, _ in takes))
@@ -122,6 +276,13 @@ def main(argv=None):
     ap.add_argument("--hinit", type=int, default=0, metavar="N",
                     help="initialise with HInit (uniform + N Viterbi iterations) and report "
                          "the covariance regularisation it needed")
+    ap.add_argument("--tools", action="store_true",
+                    help="time gaitkit hinit/hrest/herest as whole processes "
+                         "(and HTK's when HTK_BIN is set)")
+    ap.add_argument("--proc-repeat", type=int, default=3, metavar="N",
+                    help="runs of each whole process (--tools)")
+    ap.add_argument("--workdir", metavar="DIR",
+                    help="keep the --tools files in a new folder under DIR")
     args = ap.parse_args(argv)
     if not (os.path.isdir(CORPUS) and os.path.isfile(MANIFEST)):
         print("bench_herest: ../shared/data/bandai-walk or the HTK manifest is absent; skipped")
@@ -132,6 +293,12 @@ def main(argv=None):
     n_frames = sum(t[1].shape[0] for t in takes)
     print(f"corpus: {len(takes)} takes, {n_frames} frames, {dim} dims "
           f"({len(spec.joints)} joints), loaded in {time.perf_counter() - t0:.1f} s")
+    if args.tools:
+        with open(MANIFEST) as f:
+            samp_period = int(json.load(f)["samp_period"])
+        time_tools(takes, dim, not args.diag, samp_period, args.proc_repeat,
+                   os.environ.get("HTK_BIN"), args.workdir)
+        return 0
     ms, var_floor = initial_models(takes, dim, not args.diag, args.hinit)
     acc = one_iteration(ms, takes, var_floor)          # warm-up
     times, cpu = [], []

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
 
 import click
 
+from gaitkit import blas
 from gaitkit.errors import GaitkitError
 
 __all__ = ["cli", "COMMANDS"]
@@ -96,12 +98,27 @@ class _Cli(LazyGroup):
 @click.option("-v", "--verbose", count=True, help="More output (repeatable).")
 @click.option("-q", "--quiet", is_flag=True, help="Errors only.")
 @click.option("--debug", is_flag=True, help="Show tracebacks.")
+@click.option("--threads", metavar="N", default=None,
+              help=f"BLAS threads (default ${blas.ENV_VAR} or {blas.DEFAULT_THREADS}); "
+                   "gaitkit's small-matrix work is fastest single-threaded.")
 @click.version_option(package_name="gaitkit")
 @click.pass_context
-def cli(ctx, verbose, quiet, debug):
+def cli(ctx, verbose, quiet, debug, threads):
     """gaitkit: HTK/HTS for motion capture and realtime gesture mapping."""
     ctx.ensure_object(dict)
-    ctx.obj.update(verbose=verbose, quiet=quiet, debug=debug)
+    # threadpoolctl limits only BLAS libraries already loaded, and numpy
+    # loads OpenBLAS: import it here (not at the top: `gaitkit --help`
+    # stays fast) so the limit holds whatever the command imports later
+    import numpy  # noqa: F401
+    try:
+        count = blas.use_threads(threads)
+    except GaitkitError as exc:
+        raise click.UsageError(str(exc)) from None
+    if threads is not None:
+        # the count also reaches gaitkit processes started from this one,
+        # and the recipe reads it back to record it in the model folder
+        os.environ[blas.ENV_VAR] = str(count)
+    ctx.obj.update(verbose=verbose, quiet=quiet, debug=debug, threads=count)
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else
                                          logging.INFO if verbose else logging.WARNING)
     logging.basicConfig(level=level, format="gaitkit: %(message)s", stream=sys.stderr)

@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.blas import current_threads
 from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.recipe.config import config_digest, load_config
 
@@ -378,5 +379,5 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         json.dump(_train_stats(corpus_dir, manifest, train), f)
     with atomic_write(j("recipe.json"), "w") as f:
         json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
-                   "report": report}, f, indent=1)
+                   "blas_threads": current_threads(), "report": report}, f, indent=1)
     return report

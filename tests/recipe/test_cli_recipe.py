@@ -76,6 +76,22 @@ def test_train_happy_path_then_unchanged(tiny, tmp_path):
     assert (out / "hmm2" / "hmmdefs").read_bytes() == (out / "hmmdefs").read_bytes()
 
 
+def test_train_records_the_blas_threads(tiny, tmp_path, monkeypatch):
+    from gaitkit.blas import ENV_VAR, use_threads
+    monkeypatch.setenv(ENV_VAR, "")   # restored (absent) after the test
+    recipe = write_recipe(tmp_path / "r.toml",
+                          "[train]\nherest_iterations = 1\nhinit_iterations = 1\n"
+                          "hrest_iterations = 1\n")
+    try:
+        for threads, out in ((None, tmp_path / "m1"), ("2", tmp_path / "m2")):
+            ok(run(*(["--threads", threads] if threads else []), "-q", "train", tiny.corpus,
+                   "-o", out, "--config", recipe))
+            assert json.loads((out / "recipe.json").read_text())["blas_threads"] == \
+                int(threads or 1)
+    finally:
+        use_threads(1)
+
+
 def test_train_missing_corpus_dir(tmp_path):
     usage_error(run("train", tmp_path / "nowhere", "-o", tmp_path / "m"),
                 "nowhere", "does not exist")
