@@ -11,12 +11,13 @@ import shutil
 import subprocess
 import sys
 
+from pathlib import Path
+
 import pytest
 from threadpoolctl import threadpool_info
 
-from conftest import FIXTURES, ROOT
-
-SRC = FIXTURES / "train"
+ROOT = Path(__file__).resolve().parents[2]
+SRC = ROOT / "tests" / "fixtures" / "train"
 DIM = 63
 
 
