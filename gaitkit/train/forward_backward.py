@@ -37,8 +37,8 @@ import numpy as np
 from gaitkit.errors import ConvergenceError, GaitkitError
 from gaitkit.train.covariance import smallest_unit_eigenvalue
 
-__all__ = ["Composite", "FBResult", "forward_backward", "logsumexp",
-           "GaussianScorer", "viterbi"]
+__all__ = ["Composite", "FBResult", "forward_backward", "forward_backward_batch",
+           "logsumexp", "GaussianScorer", "viterbi"]
 
 _NEG_INF = -np.inf
 
@@ -477,23 +477,34 @@ def forward_backward(comp: Composite, log_b, *, beam=None, min_log_fwd=None,
     log_alpha, log_p_fwd = _forward(comp, log_b, log_beta if used is not None else None)
     if not np.isfinite(log_p_fwd):
         raise ConvergenceError("no path through the label sequence (forward pass)")
-    log_p = log_p_fwd
+    return _finish(comp, log_b, log_alpha, log_beta, log_p_fwd, used, min_log_fwd, min_log_occ)
+
+
+def _forward_band(comp, log_gamma, min_log_fwd):
+    """The frames x states kept by HERest's forward beam (``-c``), shape (T, S)."""
+    t_len = log_gamma.shape[0]
+    n_occ = len(comp.hmms)
+    per = np.full((t_len, n_occ), _NEG_INF)
+    for q in range(n_occ):
+        a, b2 = comp.offsets[q], comp.offsets[q + 1]
+        per[:, q] = log_gamma[:, a:b2].max(axis=1)
+    inside = per >= -min_log_fwd
+    # as HTK's forward beam: narrowed from its edges only
+    q_idx = np.arange(n_occ)
+    any_in = inside.any(axis=1)
+    lo = np.where(any_in, np.argmax(inside, axis=1), n_occ)
+    hi = np.where(any_in, n_occ - 1 - np.argmax(inside[:, ::-1], axis=1), -1)
+    band = (q_idx >= lo[:, None]) & (q_idx <= hi[:, None])
+    return band[:, comp.state_occ]
+
+
+def _finish(comp, log_b, log_alpha, log_beta, log_p, used, min_log_fwd, min_log_occ):
+    """Occupancies and arc counts from the two passes (one utterance)."""
+    t_len = log_b.shape[0]
     log_gamma = log_alpha + log_beta - log_p
     keep = np.isfinite(log_gamma)
     if min_log_fwd is not None:
-        n_occ = len(comp.hmms)
-        per = np.full((t_len, n_occ), _NEG_INF)
-        for q in range(n_occ):
-            a, b2 = comp.offsets[q], comp.offsets[q + 1]
-            per[:, q] = log_gamma[:, a:b2].max(axis=1)
-        inside = per >= -min_log_fwd
-        # as HTK's forward beam: narrowed from its edges only
-        q_idx = np.arange(n_occ)
-        any_in = inside.any(axis=1)
-        lo = np.where(any_in, np.argmax(inside, axis=1), n_occ)
-        hi = np.where(any_in, n_occ - 1 - np.argmax(inside[:, ::-1], axis=1), -1)
-        band = (q_idx >= lo[:, None]) & (q_idx <= hi[:, None])
-        keep &= band[:, comp.state_occ]
+        keep &= _forward_band(comp, log_gamma, min_log_fwd)
     gamma = np.where(keep, np.exp(np.where(keep, log_gamma, 0.0)), 0.0)
     if min_log_occ is not None:
         gamma[log_gamma <= min_log_occ] = 0.0
@@ -524,6 +535,172 @@ def forward_backward(comp: Composite, log_b, *, beam=None, min_log_fwd=None,
     final_counts = np.nan_to_num(final_counts, nan=0.0)
     return FBResult(log_p, log_alpha, log_beta, gamma, arc_counts, init_counts,
                     final_counts, used)
+
+
+def _pad(arrays, shape, fill):
+    out = np.full(shape, fill)
+    for u, a in enumerate(arrays):
+        out[(u,) + tuple(slice(0, k) for k in a.shape)] = a
+    return out
+
+
+def _chain_passes(comps, log_bs):
+    """The backward then forward recursion of chain composites, all at once.
+
+    The utterances are padded to the longest (frames) and the largest
+    (states) with ``-inf``, and each frame step is one set of array
+    operations over all of them: the per-frame cost of the Python loop is
+    paid once per batch instead of once per utterance.  Every element goes
+    through exactly the operations of :func:`_backward` and
+    :func:`_forward` (a padded state adds ``-inf`` terms only, and
+    ``logaddexp(x, -inf)`` is ``x``), so the results are those of the
+    one-utterance passes, bit for bit.
+
+    Returns
+    -------
+    log_alpha, log_beta : ndarray, shape (U, T, S)
+    log_p_bwd, log_p_fwd : ndarray, shape (U,)
+    """
+    n_u = len(comps)
+    lengths = np.array([lb.shape[0] for lb in log_bs])
+    t_max, s_max = int(lengths.max()), max(c.n_states for c in comps)
+    lb = _pad(log_bs, (n_u, t_max, s_max), _NEG_INF)
+    self_lp = _pad([c.chain[0] for c in comps], (n_u, s_max), _NEG_INF)
+    next_lp = _pad([c.chain[1] for c in comps], (n_u, s_max), _NEG_INF)
+    log_init = _pad([c.log_init for c in comps], (n_u, s_max), _NEG_INF)
+    log_final = _pad([c.log_final for c in comps], (n_u, s_max), _NEG_INF)
+    last = lengths - 1
+    log_beta = np.full((n_u, t_max, s_max), _NEG_INF)
+    nxt = np.empty((n_u, s_max))
+    nxt[:, -1] = _NEG_INF
+    ends_here = [np.flatnonzero(last == t) for t in range(t_max)]
+    for t in range(t_max - 1, -1, -1):
+        if t < t_max - 1:
+            w = log_beta[:, t + 1] + lb[:, t + 1]
+            nxt[:, :-1] = w[:, 1:] + next_lp[:, :-1]
+            log_beta[:, t] = np.logaddexp(w + self_lp, nxt)
+        u_end = ends_here[t]
+        if u_end.size:
+            log_beta[u_end, t] = log_final[u_end]
+    log_alpha = np.full((n_u, t_max, s_max), _NEG_INF)
+    log_alpha[:, 0] = log_init + lb[:, 0]
+    frm = np.empty((n_u, s_max))
+    frm[:, 0] = _NEG_INF
+    for t in range(1, t_max):
+        prev = log_alpha[:, t - 1]
+        frm[:, 1:] = prev[:, :-1] + next_lp[:, :-1]
+        log_alpha[:, t] = np.logaddexp(prev + self_lp, frm) + lb[:, t]
+    # the totals over each utterance's own states (a padded sum would group
+    # the terms of numpy's pairwise summation differently)
+    log_p_bwd, log_p_fwd = np.empty(n_u), np.empty(n_u)
+    for u, c in enumerate(comps):
+        s_n = c.n_states
+        log_p_bwd[u] = logsumexp(c.log_init + log_bs[u][0] + log_beta[u, 0, :s_n])
+        log_p_fwd[u] = logsumexp(log_alpha[u, last[u], :s_n] + c.log_final)
+    return log_alpha, log_beta, log_p_bwd, log_p_fwd, (lb, self_lp, next_lp, log_final)
+
+
+def _finish_chains(comps, log_bs, log_alpha, log_beta, log_p, padded, min_log_fwd,
+                   min_log_occ):
+    """:func:`_finish` for the padded chain utterances of :func:`_chain_passes`.
+
+    The same element-wise operations on the padded arrays (padded cells
+    are ``-inf`` and end up 0; the sums over frames add exact zeros), so
+    each utterance's results equal :func:`_finish`'s bit for bit.
+    """
+    lb, self_lp, next_lp, log_final = padded
+    n_u, t_max, s_max = log_alpha.shape
+    lengths = np.array([b.shape[0] for b in log_bs])
+    lp = log_p[:, None, None]
+    log_gamma = log_alpha + log_beta - lp
+    keep = np.isfinite(log_gamma)
+    if min_log_fwd is not None:
+        for u, c in enumerate(comps):
+            t_len, s_n = lengths[u], c.n_states
+            keep[u, :t_len, :s_n] &= _forward_band(c, log_gamma[u, :t_len, :s_n], min_log_fwd)
+    gamma = np.where(keep, np.exp(np.where(keep, log_gamma, 0.0)), 0.0)
+    if min_log_occ is not None:
+        gamma[log_gamma <= min_log_occ] = 0.0
+    la = np.where(keep[:, :-1], log_alpha[:, :-1], _NEG_INF) - lp
+    w1 = lb[:, 1:] + log_beta[:, 1:]
+    c_self = np.exp(la + self_lp[:, None, :] + w1).sum(axis=1)
+    c_next = np.exp(la[:, :, :-1] + next_lp[:, None, :-1] + w1[:, :, 1:]).sum(axis=1)
+    u_idx, last = np.arange(n_u), lengths - 1
+    with np.errstate(invalid="ignore"):
+        init_counts = np.where(keep[:, 0], np.exp(log_alpha[:, 0] + log_beta[:, 0]
+                                                   - log_p[:, None]), 0.0)
+        final_counts = np.where(keep[u_idx, last],
+                                np.exp(log_alpha[u_idx, last] + log_final - log_p[:, None]), 0.0)
+    init_counts = np.nan_to_num(init_counts, nan=0.0)
+    final_counts = np.nan_to_num(final_counts, nan=0.0)
+    out = []
+    for u, c in enumerate(comps):
+        t_len, s_n = lengths[u], c.n_states
+        arc_counts = np.zeros(c.arc_src.size)
+        if t_len > 1:
+            self_arc, next_arc = c.chain_arcs
+            ok = self_arc >= 0
+            arc_counts[self_arc[ok]] = c_self[u, :s_n][ok]
+            ok = next_arc[:-1] >= 0
+            arc_counts[next_arc[:-1][ok]] = c_next[u, :s_n - 1][ok]
+        out.append(FBResult(float(log_p[u]), log_alpha[u, :t_len, :s_n],
+                            log_beta[u, :t_len, :s_n], gamma[u, :t_len, :s_n], arc_counts,
+                            init_counts[u, :s_n], final_counts[u, :s_n], None))
+    return out
+
+
+def forward_backward_batch(comps, log_bs, *, beam=None, min_log_fwd=None,
+                           min_log_occ=None):
+    """:func:`forward_backward` over several utterances, the same results.
+
+    Chain composites (the usual left-to-right models, see
+    :class:`Composite`) without a backward beam are run together through
+    one padded recursion (:func:`_chain_passes`); any other utterance goes
+    through :func:`forward_backward` on its own.
+
+    Parameters
+    ----------
+    comps : sequence of Composite, length U
+    log_bs : sequence of ndarray, each (T_u, S_u)
+    beam, min_log_fwd, min_log_occ
+        As for :func:`forward_backward`.
+
+    Returns
+    -------
+    list of FBResult or None, length U
+        ``None`` for an utterance with no path (where
+        :func:`forward_backward` raises :class:`ConvergenceError`).
+    """
+    comps = list(comps)
+    log_bs = [np.asarray(lb, dtype=np.float64) for lb in log_bs]
+    out = [None] * len(comps)
+    together = [u for u, (c, lb) in enumerate(zip(comps, log_bs))
+                if beam is None and c.chain is not None and lb.shape[0] > 0]
+    for u in sorted(set(range(len(comps))) - set(together)):
+        try:
+            out[u] = forward_backward(comps[u], log_bs[u], beam=beam, min_log_fwd=min_log_fwd,
+                                      min_log_occ=min_log_occ)
+        except ConvergenceError:
+            out[u] = None
+    if together:
+        sel_c = [comps[u] for u in together]
+        sel_b = [log_bs[u] for u in together]
+        log_alpha, log_beta, p_bwd, p_fwd, padded = _chain_passes(sel_c, sel_b)
+        ok = np.isfinite(p_bwd) & np.isfinite(p_fwd)
+        if not ok.all():
+            # an utterance with no path: leave it out (None) and redo the rest
+            together = [u for u, k in zip(together, ok) if k]
+            if together:
+                rest = forward_backward_batch([comps[u] for u in together],
+                                              [log_bs[u] for u in together],
+                                              min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
+                for u, fb in zip(together, rest):
+                    out[u] = fb
+            return out
+        for u, fb in zip(together, _finish_chains(sel_c, sel_b, log_alpha, log_beta, p_fwd,
+                                                  padded, min_log_fwd, min_log_occ)):
+            out[u] = fb
+    return out
 
 
 def viterbi(log_b, log_trans):

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError
-from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
+from gaitkit.train.forward_backward import (Composite, GaussianScorer, forward_backward,
+                                            forward_backward_batch)
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -35,6 +36,10 @@ __all__ = ["PreparedSet", "accumulate_utterance", "collect", "reestimate",
 MIN_LOG_FWD = 10.0
 #: HERest's mixture-occupancy threshold, log gamma.
 MIN_LOG_OCC = -10.0
+#: Frames of consecutive utterances scored and run through forward-backward
+#: together by :func:`collect` (bounds the padded arrays' memory: about
+#: 3 x GROUP_FRAMES x states x 8 bytes).
+GROUP_FRAMES = 4096
 
 
 class PreparedSet:
@@ -131,6 +136,11 @@ def accumulate_utterance(acc: Accumulators, prepared: PreparedSet, frames, names
         fb = forward_backward(comp, log_b, beam=beam, min_log_fwd=min_log_fwd)
     except ConvergenceError:
         return UtteranceResult(-math.inf, x.shape[0], skipped=True)
+    return _add_statistics(acc, comp, x, fb, min_log_occ)
+
+
+def _add_statistics(acc, comp, x, fb, min_log_occ):
+    """Add one utterance's forward-backward result to `acc`."""
     gamma = fb.gamma
     g_gamma = gamma if min_log_occ is None else np.where(gamma > math.exp(min_log_occ), gamma, 0.0)
     sizes = [h.num_states for h in comp.hmms]
@@ -187,15 +197,47 @@ def collect(model_set, utterances, *, beam=None, min_log_fwd=MIN_LOG_FWD,
     """
     prepared = PreparedSet(model_set)
     acc = Accumulators.zeros(model_set)
+    group, n_frames = [], 0
+
+    def run_group():
+        # the group's frames scored in one product, its utterances through
+        # one padded forward-backward; statistics added in input order
+        xs = [np.asarray(frames, dtype=np.float64) for _, frames, _ in group]
+        bounds = np.cumsum([0] + [x.shape[0] for x in xs])
+        log_pdf = prepared.scorer.log_likelihoods(np.concatenate(xs))
+        comps = [prepared.composite(names) for _, _, names in group]
+        fbs = forward_backward_batch(
+            comps, [log_pdf[a:b, c.state_pdf] for a, b, c in zip(bounds[:-1], bounds[1:], comps)],
+            beam=beam, min_log_fwd=min_log_fwd)
+        for (key, _, _), x, comp, fb in zip(group, xs, comps, fbs):
+            res = (UtteranceResult(-math.inf, x.shape[0], skipped=True) if fb is None
+                   else _add_statistics(acc, comp, x, fb, min_log_occ))
+            if on_utterance is not None:
+                on_utterance(key, res)
+        group.clear()
+
     for key, frames, names in utterances:
         missing = [n for n in names if n not in model_set]
         if missing:
+            if group:
+                run_group()
             raise GaitkitError(f"{key}: label(s) {', '.join(sorted(set(missing)))} "
                                "have no model in the model set")
-        res = accumulate_utterance(acc, prepared, frames, names, beam=beam,
-                                   min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
-        if on_utterance is not None:
-            on_utterance(key, res)
+        if len(frames) == 0:
+            if group:
+                run_group()
+            res = accumulate_utterance(acc, prepared, frames, names, beam=beam,
+                                       min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
+            if on_utterance is not None:
+                on_utterance(key, res)
+            continue
+        group.append((key, frames, names))
+        n_frames += len(frames)
+        if n_frames >= GROUP_FRAMES:
+            run_group()
+            n_frames = 0
+    if group:
+        run_group()
     return acc.flush()
 
 

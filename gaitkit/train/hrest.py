@@ -17,7 +17,8 @@ import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError
 from gaitkit.hmm import ModelSet
-from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
+from gaitkit.train.forward_backward import (Composite, GaussianScorer, forward_backward,
+                                            forward_backward_batch)
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -129,45 +130,57 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     say = echo or (lambda s: None)
     single = ModelSet(model_set.options, {name: hmm}, model_set.macros)
     result = HRestResult()
-    comp = Composite([hmm], [np.arange(len(hmm.states))])
+    # All segments are scored in one product and run through one padded
+    # forward-backward (forward_backward_batch); the statistics are then
+    # matrix products over all their frames at once.
+    xs = [np.asarray(seg, dtype=np.float64) for seg in segments]
+    x_all = np.concatenate(xs) if xs else np.zeros((0, hmm.vec_size))
+    bounds = np.cumsum([0] + [x.shape[0] for x in xs])
     old_p = None
     it = 0
     while True:
         it += 1
-        comp = Composite([hmm], [np.arange(len(hmm.states))])
+        e = len(hmm.states)
+        comp = Composite([hmm], [np.arange(e)])
         scorer = GaussianScorer([s.gaussian for s in hmm.states], _state_names(hmm))
         acc = Accumulators.zeros(single)
         st = acc.models[name]
-        total, used = 0.0, 0
-        for seg in segments:
-            x = seg.astype(np.float64)
-            try:
-                fb = forward_backward(comp, scorer.log_likelihoods(x), min_log_occ=MIN_LOG_OCC)
-            except ConvergenceError:
+        log_pdf = scorer.log_likelihoods(x_all)
+        fbs = forward_backward_batch([comp] * len(xs),
+                                     [log_pdf[a:b] for a, b in zip(bounds[:-1], bounds[1:])],
+                                     min_log_occ=MIN_LOG_OCC)
+        gamma = np.zeros((x_all.shape[0], e))
+        # HTK adds the segments' log probabilities in single precision
+        # (LogFloat): so does the sum here, so that the stopping test sees
+        # HTK's rounding (tests/fixtures/README.md, HRest convergence)
+        total32, used = np.float32(0.0), 0
+        for fb, a, b in zip(fbs, bounds[:-1], bounds[1:]):
+            if fb is None:
                 say(f"Example {used + 1} skipped")
                 continue
-            total += fb.log_prob
+            total32 = np.float32(total32 + np.float32(fb.log_prob))
             used += 1
             st.occurrences += 1
             st.trans += fb.transition_counts(comp, [hmm.num_states])[0]
-            g = fb.gamma
-            st.occ += g.sum(axis=0)
-            st.gauss_occ += g.sum(axis=0)
-            for k in range(len(hmm.states)):
-                z = x - st.ref_mean[k]
-                w = g[:, k]
-                st.sum_x[k] += w @ z
-                if st.full:
-                    zw = z * np.sqrt(w)[:, None]
-                    st.sum_xx[k] += zw.T @ zw
-                else:
-                    st.sum_xx[k] += w @ (z * z)
-        if used == 0:
-            raise GaitkitError(f"{tool}: no usable training examples of {name!r}")
+            gamma[a:b] = fb.gamma
+        occ = gamma.sum(axis=0)
+        st.occ += occ
+        st.gauss_occ += occ
+        for k in range(e):
+            w = gamma[:, k]
+            rows = np.flatnonzero(w)
+            z = x_all[rows] - st.ref_mean[k]
+            w = w[rows]
+            st.sum_x[k] += w @ z
+            if st.full:
+                zw = z * np.sqrt(w)[:, None]
+                st.sum_xx[k] += zw.T @ zw          # numpy: one syrk
+            else:
+                st.sum_xx[k] += w @ (z * z)
         rep = update_model_set(single, acc, flags=flags, min_examples=0,
                                var_floor=var_floor, renormalise=True, tool=tool)
         result.regularised += rep.regularised
-        new_p = float(np.float32(total / used))
+        new_p = float(np.float32(total32 / np.float32(used)))
         line = f"Ave LogProb at iter {it} = {new_p:10.5f} using {used} examples"
         converged = False
         if old_p is not None:
