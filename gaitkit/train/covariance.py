@@ -138,8 +138,31 @@ def _factorises(m) -> bool:
         return False
 
 
-def _try(cov, scale, ridge):
-    """(inverse, written margin) of ``cov + ridge * diag(scale)``, or None."""
+def has_written_margin(inv, need) -> bool:
+    """``written_margin(inv) >= need``, without the eigenvalues.
+
+    ``lambda_min(Q) >= c`` exactly when ``Q - c I`` is positive
+    semi-definite, which one Cholesky factorisation tells (a tenth of the
+    cost of :func:`numpy.linalg.eigvalsh` at 162 dimensions; the trainer
+    asks this for every state at every iteration).
+
+    Parameters
+    ----------
+    inv : ndarray, shape (n, n)
+    need : float
+        The margin asked for (:func:`required_margin`).
+    """
+    p = np.asarray(inv, dtype=np.float64)
+    q, _ = _unit_diagonal(0.5 * (p + p.T))
+    if q is None:
+        return False
+    c = need * ROUND_OFF * np.linalg.norm(q)
+    return _factorises(q - c * np.eye(q.shape[0]))
+
+
+def _try(cov, scale, ridge, need):
+    """The inverse of ``cov + ridge * diag(scale)`` if its written margin
+    reaches `need`, else None."""
     m = cov + np.diag(ridge * scale) if ridge else cov
     corr, s = _unit_diagonal(m)
     if corr is None:
@@ -151,7 +174,7 @@ def _try(cov, scale, ridge):
     inv_chol = np.linalg.inv(chol)
     inv = (inv_chol.T @ inv_chol) / np.outer(s, s)
     inv = 0.5 * (inv + inv.T)
-    return inv, written_margin(inv)
+    return inv if has_written_margin(inv, need) else None
 
 
 def invert_covariance(cov, floor=None, min_rcond=None, *, margin=MARGIN):
@@ -204,10 +227,9 @@ def invert_covariance(cov, floor=None, min_rcond=None, *, margin=MARGIN):
     need = required_margin(cov.shape[0], margin)
 
     def accept(ridge):
-        got = _try(cov, scale, ridge)
-        if got is None or not got[1] >= need:
+        inv = _try(cov, scale, ridge, need)
+        if inv is None:
             return None
-        inv = got[0]
         if min_rcond is not None:
             w = np.linalg.eigvalsh(_unit_diagonal(inv)[0])
             if w[0] < min_rcond * w[-1]:

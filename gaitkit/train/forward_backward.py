@@ -590,6 +590,12 @@ def _chain_passes(comps, log_bs):
         prev = log_alpha[:, t - 1]
         frm[:, 1:] = prev[:, :-1] + next_lp[:, :-1]
         log_alpha[:, t] = np.logaddexp(prev + self_lp, frm) + lb[:, t]
+    if s_max < 8:
+        # below 8 terms numpy sums one by one, so padded zeros change nothing
+        u_idx = np.arange(n_u)
+        log_p_bwd = logsumexp(log_init + lb[:, 0] + log_beta[:, 0], axis=1)
+        log_p_fwd = logsumexp(log_alpha[u_idx, last] + log_final, axis=1)
+        return log_alpha, log_beta, log_p_bwd, log_p_fwd, (lb, self_lp, next_lp, log_final)
     # the totals over each utterance's own states (a padded sum would group
     # the terms of numpy's pairwise summation differently)
     log_p_bwd, log_p_fwd = np.empty(n_u), np.empty(n_u)

@@ -17,8 +17,8 @@ import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError
 from gaitkit.hmm import ModelSet
-from gaitkit.train.forward_backward import (Composite, GaussianScorer, forward_backward,
-                                            forward_backward_batch)
+from gaitkit.train.forward_backward import (Composite, FBResult, GaussianScorer,
+                                            forward_backward, forward_backward_batch)
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -150,6 +150,10 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
                                      [log_pdf[a:b] for a, b in zip(bounds[:-1], bounds[1:])],
                                      min_log_occ=MIN_LOG_OCC)
         gamma = np.zeros((x_all.shape[0], e))
+        # the transition counts are linear in the arc, entry and exit counts,
+        # which all segments share the layout of: summed first, turned into
+        # a matrix once
+        sums = [np.zeros(comp.arc_src.size), np.zeros(e), np.zeros(e)]
         # HTK adds the segments' log probabilities in single precision
         # (LogFloat): so does the sum here, so that the stopping test sees
         # HTK's rounding (tests/fixtures/README.md, HRest convergence)
@@ -158,11 +162,16 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
             if fb is None:
                 say(f"Example {used + 1} skipped")
                 continue
-            total32 = np.float32(total32 + np.float32(fb.log_prob))
+            seg_prob32 = np.float32(fb.log_prob)
+            total32 = np.float32(total32 + seg_prob32)
             used += 1
             st.occurrences += 1
-            st.trans += fb.transition_counts(comp, [hmm.num_states])[0]
+            for total, part in zip(sums, (fb.arc_counts, fb.init_counts, fb.final_counts)):
+                total += part
             gamma[a:b] = fb.gamma
+        if used:
+            summed = FBResult(0.0, None, None, None, *sums)
+            st.trans += summed.transition_counts(comp, [hmm.num_states])[0]
         occ = gamma.sum(axis=0)
         st.occ += occ
         st.gauss_occ += occ
