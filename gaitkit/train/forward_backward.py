@@ -38,7 +38,7 @@ from gaitkit.errors import ConvergenceError, GaitkitError
 from gaitkit.train.covariance import smallest_unit_eigenvalue
 
 __all__ = ["Composite", "FBResult", "forward_backward", "forward_backward_batch",
-           "logsumexp", "GaussianScorer", "viterbi"]
+           "logsumexp", "GaussianScorer", "viterbi", "htk_full_log_likelihood"]
 
 _NEG_INF = -np.inf
 
@@ -706,6 +706,51 @@ def forward_backward_batch(comps, log_bs, *, beam=None, min_log_fwd=None,
         for u, fb in zip(together, _finish_chains(sel_c, sel_b, log_alpha, log_beta, p_fwd,
                                                   padded, min_log_fwd, min_log_occ)):
             out[u] = fb
+    return out
+
+
+def htk_full_log_likelihood(x, gaussian, block=256):
+    """HTK 3.4.1's full-covariance log-likelihood, rounding as HTK does.
+
+    For parity studies only (slow: one float32 product per term).  gaitkit's
+    own scoring (:class:`GaussianScorer`) is exact to about 1e-10; HTK's
+    differs from the exact value by up to tenths of a nat on the walking
+    data's 162-dim models, which is what moves its HERest means (see
+    tests/fixtures/README.md).
+
+    HTK's ``FOutP`` (HModel) works in single precision: ``x - mu`` in
+    float32, then one float32 running sum over the off-diagonal terms
+    ``(x_i - mu_i)(x_j - mu_j) P_ij`` (``j`` outer, ``i > j`` inner), doubled,
+    plus the float32 GCONST, plus the diagonal terms one by one, times -0.5.
+    ``numpy.cumsum`` in float32 adds strictly in order, so the emulation
+    rounds as HTK does (each product rounded to float32, then the sum).
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, n)
+    gaussian : Gaussian (full)
+    block : int
+        Frames per step (memory: block x n (n - 1) / 2 floats).
+
+    Returns
+    -------
+    ndarray, shape (T,), float32
+    """
+    n = x.shape[1]
+    mean = gaussian.mean.astype(np.float32)
+    inv = gaussian.inv_covar.astype(np.float32)
+    cols = [(i, j) for j in range(n - 1) for i in range(j + 1, n)]
+    rows_i = np.array([c[0] for c in cols])
+    rows_j = np.array([c[1] for c in cols])
+    off, diag = inv[rows_i, rows_j], np.diag(inv).copy()
+    gconst = np.float32(gaussian.log_norm())
+    out = np.empty(x.shape[0], np.float32)
+    for a in range(0, x.shape[0], block):
+        xmm = np.asarray(x[a:a + block], dtype=np.float32) - mean
+        s = np.cumsum((xmm[:, rows_i] * xmm[:, rows_j]) * off, axis=1, dtype=np.float32)[:, -1]
+        s = s * np.float32(2.0) + gconst
+        terms = np.concatenate([s[:, None], (xmm * xmm) * diag], axis=1)
+        out[a:a + block] = np.float32(-0.5) * np.cumsum(terms, axis=1, dtype=np.float32)[:, -1]
     return out
 
 

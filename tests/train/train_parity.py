@@ -70,3 +70,4 @@ def iteration_log_probs(text):
     """Per-iteration averages from an HInit ("Average LogP") or HRest trace."""
     return [float(v) for v in re.findall(r"(?:Average LogP =|Ave LogProb at iter \d+ =)\s*(\S+)",
                                          text)]
+
