@@ -22,8 +22,16 @@ the same commands are timed with HTK in the same run (alternating, so
 both see the same load) and the ratios HTK / gaitkit printed.  Both tools
 start HRest and HERest from the same (HTK's when present) models.
 
+``--parity`` (with ``--tools`` and ``HTK_BIN``) also runs one HTK HERest
+over the corpus listed once and prints the largest mean difference of
+gaitkit's HERest from it, in global standard deviations, with gaitkit's
+exact scoring and with HTK's float32 full-covariance scoring emulated
+(tests/fixtures/README.md: the cause of the difference).  CPU seconds of
+each process are printed next to the wall time: on a loaded machine they
+are the steadier measure.
+
 Usage: ``python tools/bench_herest.py [--repeat 5] [--diag] [--tools
-[--proc-repeat 3]]``.  Exits 0 with a message when the corpus is absent.
+[--proc-repeat 3] [--parity]]``.  Exits 0 with a message when the corpus is absent.
 """
 from __future__ import annotations
 
@@ -168,16 +176,59 @@ def write_htk_corpus(root, takes, dim, full, samp_period, repeat_list=10):
 
 
 def _run(argv, cwd):
+    """(wall seconds, CPU seconds, output) of one whole process."""
+    import resource
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     proc = subprocess.run(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True)
     seconds = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"bench_herest: {' '.join(argv)} failed:\n{proc.stdout[-2000:]}")
-    return seconds, proc.stdout
+    return seconds, cpu, proc.stdout
 
 
-def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None):
+def full_parity(root, takes, htk_bin):
+    """Max mean error of one HERest iteration (corpus once) against HTK's,
+    with gaitkit's scoring and with HTK's float32 scoring emulated."""
+    from gaitkit.htk.mmf import read_mmf
+    from gaitkit.train.forward_backward import htk_full_log_likelihood
+    from gaitkit.train.herest import MIN_LOG_FWD, PreparedSet, accumulate_utterance, reestimate
+    from gaitkit.train.stats import Accumulators
+    os.makedirs(os.path.join(root, "HTK", "hmm1_once"), exist_ok=True)
+    _run([os.path.join(htk_bin, "HERest"), "-C", "train.cfg", "-I", "steps.mlf", "-H", "macros",
+          "-S", "train.scp", "-H", "HTK/hrest/L", "-H", "HTK/hrest/R", "-M", "HTK/hmm1_once",
+          "models.list"], root)
+    j = lambda *p: os.path.join(root, *p)   # noqa: E731
+    theirs = read_mmf([j("macros"), j("HTK", "hmm1_once", "L"), j("HTK", "hmm1_once", "R")])
+    sd = np.concatenate([t[1] for t in takes]).astype(np.float64).std(axis=0)
+    for emulate in (False, True):
+        ms = read_mmf([j("macros"), j("HTK", "hrest", "L"), j("HTK", "hrest", "R")])
+        prepared = PreparedSet(ms)
+        acc = Accumulators.zeros(ms)
+        t0 = time.perf_counter()
+        for _, x, labels, _ in takes:
+            x = x.astype(np.float64)
+            log_pdf = None if not emulate else np.stack(
+                [htk_full_log_likelihood(x, g) for g in prepared.gaussians], axis=1
+            ).astype(np.float64)
+            accumulate_utterance(acc, prepared, x, labels, min_log_fwd=MIN_LOG_FWD,
+                                 min_log_occ=-MIN_LOG_FWD, log_pdf=log_pdf)
+        reestimate(ms, acc.flush(), var_floor=ms.var_floor())
+        worst, where = 0.0, None
+        for name in ("L", "R"):
+            for k, (a, b) in enumerate(zip(ms[name].states, theirs[name].states)):
+                e = float(np.max(np.abs(a.gaussian.mean - b.gaussian.mean) / sd))
+                if e > worst:
+                    worst, where = e, f"model {name} state {k + 2}"
+        what = "HTK's float32 scoring emulated" if emulate else "gaitkit's scoring"
+        print(f"  HERest means vs HTK's (corpus once), {what}: max {worst:.3g} global sd "
+              f"({where}; {time.perf_counter() - t0:.0f} s)")
+
+
+def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, parity=False):
     """Whole-process seconds of hinit/hrest/herest, gaitkit and (optionally) HTK."""
     import re
     root = tempfile.mkdtemp(prefix="bench_herest_", dir=workdir)
@@ -226,8 +277,9 @@ def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None):
         for tool in ("hinit", "hrest", "herest"):
             for _ in range(repeat):
                 for who in tools:
-                    sec, out = _run(tools[who][tool] + argvs[tool](who), root)
+                    sec, cpu, out = _run(tools[who][tool] + argvs[tool](who), root)
                     results.setdefault((who, tool), []).append(sec)
+                    results.setdefault((who, tool, "cpu"), []).append(cpu)
                     if tool == "hrest":
                         its = re.findall(r"iter(?:ation)? (\d+)", out)
                         results[(who, "hrest iterations")] = its[-1] if its else "?"
@@ -240,18 +292,23 @@ def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None):
         for tool in ("hinit", "hrest", "herest"):
             parts = []
             for who in tools:
-                parts.append(f"{who} {statistics.median(results[(who, tool)]):.2f} s")
+                parts.append(f"{who} {statistics.median(results[(who, tool)]):.2f} s "
+                             f"(CPU {statistics.median(results[(who, tool, 'cpu')]):.2f} s)")
             line = f"  {tool:7s} " + ", ".join(parts)
             if htk_bin:
                 ratio = (statistics.median(results[("HTK", tool)])
                          / statistics.median(results[("gaitkit", tool)]))
-                line += f"; HTK / gaitkit = {ratio:.2f}x"
+                ratio_cpu = (statistics.median(results[("HTK", tool, "cpu")])
+                             / statistics.median(results[("gaitkit", tool, "cpu")]))
+                line += f"; HTK / gaitkit = {ratio:.2f}x wall, {ratio_cpu:.2f}x CPU"
             if tool == "hrest":
                 line += " (stopped at iteration " + ", ".join(
                     f"{who} {results[(who, 'hrest iterations')]}" for who in tools) + ")"
             if tool == "herest":
                 line += " (one iteration, corpus listed 10 times)"
             print(line)
+        if parity and htk_bin and full:
+            full_parity(root, takes, htk_bin)
         return results
     finally:
         if workdir is None:
@@ -283,6 +340,9 @@ def main(argv=None):
                     help="runs of each whole process (--tools)")
     ap.add_argument("--workdir", metavar="DIR",
                     help="keep the --tools files in a new folder under DIR")
+    ap.add_argument("--parity", action="store_true",
+                    help="with --tools and HTK_BIN: HERest's means against HTK's, with "
+                         "gaitkit's and with HTK's float32 full-covariance scoring")
     args = ap.parse_args(argv)
     if not (os.path.isdir(CORPUS) and os.path.isfile(MANIFEST)):
         print("bench_herest: ../shared/data/bandai-walk or the HTK manifest is absent; skipped")
@@ -297,7 +357,7 @@ def main(argv=None):
         with open(MANIFEST) as f:
             samp_period = int(json.load(f)["samp_period"])
         time_tools(takes, dim, not args.diag, samp_period, args.proc_repeat,
-                   os.environ.get("HTK_BIN"), args.workdir)
+                   os.environ.get("HTK_BIN"), args.workdir, args.parity)
         return 0
     ms, var_floor = initial_models(takes, dim, not args.diag, args.hinit)
     acc = one_iteration(ms, takes, var_floor)          # warm-up
