@@ -688,6 +688,20 @@ def forward_backward_batch(comps, log_bs, *, beam=None, min_log_fwd=None,
                                       min_log_occ=min_log_occ)
         except ConvergenceError:
             out[u] = None
+    # utterances of similar size padded together (little padding), a few at
+    # a time: the frame loop is shared, the padded cells stay few
+    together.sort(key=lambda u: (log_bs[u].shape[0], comps[u].n_states))
+    for start in range(0, len(together), BATCH):
+        _batch(comps, log_bs, together[start:start + BATCH], out, min_log_fwd, min_log_occ)
+    return out
+
+
+#: Utterances per padded batch of :func:`forward_backward_batch`.
+BATCH = 16
+
+
+def _batch(comps, log_bs, together, out, min_log_fwd, min_log_occ):
+    """One padded batch of :func:`forward_backward_batch` (fills `out`)."""
     if together:
         sel_c = [comps[u] for u in together]
         sel_b = [log_bs[u] for u in together]
@@ -695,18 +709,23 @@ def forward_backward_batch(comps, log_bs, *, beam=None, min_log_fwd=None,
         ok = np.isfinite(p_bwd) & np.isfinite(p_fwd)
         if not ok.all():
             # an utterance with no path: leave it out (None) and redo the rest
-            together = [u for u, k in zip(together, ok) if k]
-            if together:
-                rest = forward_backward_batch([comps[u] for u in together],
-                                              [log_bs[u] for u in together],
-                                              min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
-                for u, fb in zip(together, rest):
-                    out[u] = fb
-            return out
-        for u, fb in zip(together, _finish_chains(sel_c, sel_b, log_alpha, log_beta, p_fwd,
-                                                  padded, min_log_fwd, min_log_occ)):
-            out[u] = fb
-    return out
+            _batch(comps, log_bs, [u for u, k in zip(together, ok) if k], out,
+                   min_log_fwd, min_log_occ)
+            return
+        if log_alpha.shape[2] < 8:
+            # small models (HRest's segments): the padded arrays are small
+            # and one pass over them beats many small ones
+            for u, fb in zip(together, _finish_chains(sel_c, sel_b, log_alpha, log_beta,
+                                                      p_fwd, padded, min_log_fwd, min_log_occ)):
+                out[u] = fb
+            return
+        # label sequences (HERest): each utterance's arrays are large enough
+        # already; padding would only add work
+        for k, u in enumerate(together):
+            t_len, s_n = sel_b[k].shape
+            out[u] = _finish(sel_c[k], sel_b[k], log_alpha[k, :t_len, :s_n],
+                             log_beta[k, :t_len, :s_n], float(p_fwd[k]), None,
+                             min_log_fwd, min_log_occ)
 
 
 def htk_full_log_likelihood(x, gaussian, block=256):

@@ -81,6 +81,44 @@ class PreparedSet:
         self.scorer = GaussianScorer(self.gaussians, names)
         self._composites = {}
 
+    @property
+    def state_keys(self):
+        """The (model name, 0-based state) pairs, in model-set order."""
+        if not hasattr(self, "_state_keys"):
+            self._state_keys = [(h.name, k) for h in self.model_set
+                                for k in range(len(h.states))]
+            self._key_index = {key: i for i, key in enumerate(self._state_keys)}
+            self.trans_layout, start = {}, 0
+            for h in self.model_set:
+                self.trans_layout[h.name] = (start, h.num_states)
+                start += h.num_states ** 2
+            self.trans_size = start
+        return self._state_keys
+
+    def pooling(self, comp) -> np.ndarray:
+        """0/1 matrix (S, K) taking `comp`'s states onto :attr:`state_keys`."""
+        cached = getattr(comp, "_pooling", None)
+        if cached is None:
+            keys = self.state_keys
+            cached = np.zeros((comp.n_states, len(keys)))
+            for s in range(comp.n_states):
+                key = (comp.hmms[comp.state_occ[s]].name, int(comp.state_local[s]) - 2)
+                cached[s, self._key_index[key]] = 1.0
+            comp._pooling = cached
+        return cached
+
+    def trans_cells(self, comp) -> np.ndarray:
+        """For each arc item of `comp`, its cell in the flat transition counts."""
+        cached = getattr(comp, "_trans_cells", None)
+        if cached is None:
+            self.state_keys
+            it = comp.items
+            start = np.array([self.trans_layout[h.name][0] for h in comp.hmms])
+            size = np.array([self.trans_layout[h.name][1] for h in comp.hmms])
+            cached = start[it.occ] + it.i * size[it.occ] + it.j
+            comp._trans_cells = cached
+        return cached
+
     def composite(self, names) -> Composite:
         """The composite model of a label sequence (cached per sequence)."""
         key = tuple(names)
@@ -177,6 +215,70 @@ def _add_statistics(acc, comp, x, fb, min_log_occ):
     return UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used)
 
 
+def _add_group_statistics(acc, prepared, comps, xs, fbs, min_log_occ):
+    """:func:`_add_statistics` for a group of utterances at once.
+
+    The occupancies of every utterance are pooled onto the model set's
+    (model, state) pairs with one small product, stacked over the group,
+    and each pair's sums are then taken over all its frames of the group:
+    a handful of array operations per pair and group instead of per pair
+    and utterance.  The same statistics, summed in another order.
+    """
+    keys = prepared.state_keys
+    n_keys = len(keys)
+    results, occ_rows, w_rows, x_rows = [], [], [], []
+    trans_idx, trans_w = [], []
+    for comp, x, fb in zip(comps, xs, fbs):
+        if fb is None:
+            results.append(UtteranceResult(-math.inf, x.shape[0], skipped=True))
+            continue
+        pool = prepared.pooling(comp)                      # (S, K)
+        gamma = fb.gamma
+        g_gamma = gamma if min_log_occ is None else \
+            np.where(gamma > math.exp(min_log_occ), gamma, 0.0)
+        occ_rows.append(gamma @ pool)
+        w_rows.append(g_gamma @ pool)
+        x_rows.append(x)
+        it = comp.items
+        if it.arc.size:
+            trans_idx.append(prepared.trans_cells(comp))
+            trans_w.append(fb.arc_counts[it.arc])
+        for hmm in comp.hmms:
+            acc.models[hmm.name].occurrences += 1
+        for cells, counts in ((comp.init_cells, fb.init_counts),
+                              (comp.final_cells, fb.final_counts)):
+            for s_, q, i, j in cells:
+                acc.models[comp.hmms[q].name].trans[i, j] += counts[s_]
+        acc.log_prob += fb.log_prob
+        acc.n_frames += x.shape[0]
+        acc.n_utterances += 1
+        results.append(UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used))
+    if not x_rows:
+        return results
+    if trans_idx:
+        flat = np.bincount(np.concatenate(trans_idx), weights=np.concatenate(trans_w),
+                           minlength=prepared.trans_size)
+        for name, (start, n) in prepared.trans_layout.items():
+            acc.models[name].trans += flat[start:start + n * n].reshape(n, n)
+    occ, w_all, x_all = np.concatenate(occ_rows), np.concatenate(w_rows), np.concatenate(x_rows)
+    for key in range(n_keys):
+        name, k = keys[key]
+        st = acc.models[name]
+        st.occ[k] += occ[:, key].sum()
+        sel = np.flatnonzero(w_all[:, key] > 0.0)
+        if sel.size == 0:
+            continue
+        wk = w_all[sel, key]
+        z = x_all[sel] - st.ref_mean[k]
+        st.gauss_occ[k] += wk.sum()
+        st.sum_x[k] += wk @ z
+        if st.full:
+            acc.add_outer(name, k, z * np.sqrt(wk)[:, None])
+        else:
+            st.sum_xx[k] += wk @ (z * z)
+    return results
+
+
 def collect(model_set, utterances, *, beam=None, min_log_fwd=MIN_LOG_FWD,
             min_log_occ=MIN_LOG_OCC, on_utterance=None) -> Accumulators:
     """The E-step of HERest over a list of utterances.
@@ -209,9 +311,8 @@ def collect(model_set, utterances, *, beam=None, min_log_fwd=MIN_LOG_FWD,
         fbs = forward_backward_batch(
             comps, [log_pdf[a:b, c.state_pdf] for a, b, c in zip(bounds[:-1], bounds[1:], comps)],
             beam=beam, min_log_fwd=min_log_fwd)
-        for (key, _, _), x, comp, fb in zip(group, xs, comps, fbs):
-            res = (UtteranceResult(-math.inf, x.shape[0], skipped=True) if fb is None
-                   else _add_statistics(acc, comp, x, fb, min_log_occ))
+        results = _add_group_statistics(acc, prepared, comps, xs, fbs, min_log_occ)
+        for (key, _, _), res in zip(group, results):
             if on_utterance is not None:
                 on_utterance(key, res)
         group.clear()
