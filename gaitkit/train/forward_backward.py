@@ -373,6 +373,17 @@ def _backward(comp, log_b, beam):
     occ_of = comp.state_occ
     n_occ = len(comp.hmms)
     chain = comp.chain
+    if chain is not None and beam is None:
+        # the usual case, stepped with preallocated buffers (the same
+        # operations as below, without the temporaries)
+        w, nxt = np.empty(s_n), np.full(s_n, _NEG_INF)
+        self_lp, next_lp = chain[0], chain[1][:-1]
+        for t in range(t_len - 2, -1, -1):
+            np.add(log_beta[t + 1], log_b[t + 1], out=w)
+            np.add(w[1:], next_lp, out=nxt[:-1])
+            np.add(w, self_lp, out=w)
+            np.logaddexp(w, nxt, out=log_beta[t])
+        return log_beta, logsumexp(comp.log_init + log_b[0] + log_beta[0])
     for t in range(t_len - 1, -1, -1):
         if t < t_len - 1:
             w = log_beta[t + 1] + log_b[t + 1]
@@ -406,6 +417,16 @@ def _forward(comp, log_b, log_beta=None):
     log_alpha = np.full((t_len, s_n), _NEG_INF)
     log_alpha[0] = comp.log_init + log_b[0]
     chain = comp.chain
+    if chain is not None and log_beta is None:
+        frm, tmp = np.full(s_n, _NEG_INF), np.empty(s_n)
+        self_lp, next_lp = chain[0], chain[1][:-1]
+        for t in range(1, t_len):
+            prev = log_alpha[t - 1]
+            np.add(prev[:-1], next_lp, out=frm[1:])
+            np.add(prev, self_lp, out=tmp)
+            np.logaddexp(tmp, frm, out=log_alpha[t])
+            log_alpha[t] += log_b[t]
+        return log_alpha, logsumexp(log_alpha[-1] + comp.log_final)
     alive = None if log_beta is None else np.isfinite(log_beta)
     for t in range(1, t_len):
         prev = log_alpha[t - 1]
@@ -574,11 +595,13 @@ def _chain_passes(comps, log_bs):
     nxt = np.empty((n_u, s_max))
     nxt[:, -1] = _NEG_INF
     ends_here = [np.flatnonzero(last == t) for t in range(t_max)]
+    w, nlp = np.empty((n_u, s_max)), next_lp[:, :-1]
     for t in range(t_max - 1, -1, -1):
         if t < t_max - 1:
-            w = log_beta[:, t + 1] + lb[:, t + 1]
-            nxt[:, :-1] = w[:, 1:] + next_lp[:, :-1]
-            log_beta[:, t] = np.logaddexp(w + self_lp, nxt)
+            np.add(log_beta[:, t + 1], lb[:, t + 1], out=w)
+            np.add(w[:, 1:], nlp, out=nxt[:, :-1])
+            np.add(w, self_lp, out=w)
+            np.logaddexp(w, nxt, out=log_beta[:, t])
         u_end = ends_here[t]
         if u_end.size:
             log_beta[u_end, t] = log_final[u_end]
@@ -586,10 +609,13 @@ def _chain_passes(comps, log_bs):
     log_alpha[:, 0] = log_init + lb[:, 0]
     frm = np.empty((n_u, s_max))
     frm[:, 0] = _NEG_INF
+    tmp = np.empty((n_u, s_max))
     for t in range(1, t_max):
         prev = log_alpha[:, t - 1]
-        frm[:, 1:] = prev[:, :-1] + next_lp[:, :-1]
-        log_alpha[:, t] = np.logaddexp(prev + self_lp, frm) + lb[:, t]
+        np.add(prev[:, :-1], nlp, out=frm[:, 1:])
+        np.add(prev, self_lp, out=tmp)
+        np.logaddexp(tmp, frm, out=log_alpha[:, t])
+        log_alpha[:, t] += lb[:, t]
     if s_max < 8:
         # below 8 terms numpy sums one by one, so padded zeros change nothing
         u_idx = np.arange(n_u)

@@ -39,7 +39,7 @@ MIN_LOG_OCC = -10.0
 #: Frames of consecutive utterances scored and run through forward-backward
 #: together by :func:`collect` (bounds the padded arrays' memory: about
 #: 3 x GROUP_FRAMES x states x 8 bytes).
-GROUP_FRAMES = 4096
+GROUP_FRAMES = 2048
 
 
 class PreparedSet:
@@ -174,55 +174,22 @@ def accumulate_utterance(acc: Accumulators, prepared: PreparedSet, frames, names
         fb = forward_backward(comp, log_b, beam=beam, min_log_fwd=min_log_fwd)
     except ConvergenceError:
         return UtteranceResult(-math.inf, x.shape[0], skipped=True)
-    return _add_statistics(acc, comp, x, fb, min_log_occ)
-
-
-def _add_statistics(acc, comp, x, fb, min_log_occ):
-    """Add one utterance's forward-backward result to `acc`."""
-    gamma = fb.gamma
-    g_gamma = gamma if min_log_occ is None else np.where(gamma > math.exp(min_log_occ), gamma, 0.0)
-    sizes = [h.num_states for h in comp.hmms]
-    trans = fb.transition_counts(comp, sizes)
-    # pool composite states onto (model, state)
-    for q, hmm in enumerate(comp.hmms):
-        st = acc.models[hmm.name]
-        st.occurrences += 1
-        st.trans += trans[q]
-    names_arr = [h.name for h in comp.hmms]
-    by_model = {}
-    for s in range(comp.n_states):
-        key = (names_arr[comp.state_occ[s]], comp.state_local[s] - 2)
-        by_model.setdefault(key, []).append(s)
-    for (name, k), cols in by_model.items():
-        st = acc.models[name]
-        occ_col = gamma[:, cols].sum(axis=1)
-        w = g_gamma[:, cols].sum(axis=1)
-        st.occ[k] += occ_col.sum()
-        sel = np.flatnonzero(w > 0.0)
-        if sel.size == 0:
-            continue
-        wk = w[sel]
-        z = x[sel] - st.ref_mean[k]
-        st.gauss_occ[k] += wk.sum()
-        st.sum_x[k] += wk @ z
-        if st.full:
-            acc.add_outer(name, k, z * np.sqrt(wk)[:, None])
-        else:
-            st.sum_xx[k] += wk @ (z * z)
-    acc.log_prob += fb.log_prob
-    acc.n_frames += x.shape[0]
-    acc.n_utterances += 1
-    return UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used)
+    return _add_group_statistics(acc, prepared, [comp], [x], [fb], min_log_occ)[0]
 
 
 def _add_group_statistics(acc, prepared, comps, xs, fbs, min_log_occ):
-    """:func:`_add_statistics` for a group of utterances at once.
+    """Add the forward-backward results of a group of utterances to `acc`.
 
     The occupancies of every utterance are pooled onto the model set's
     (model, state) pairs with one small product, stacked over the group,
     and each pair's sums are then taken over all its frames of the group:
     a handful of array operations per pair and group instead of per pair
-    and utterance.  The same statistics, summed in another order.
+    and utterance.
+
+    Returns
+    -------
+    list of UtteranceResult
+        One per utterance (``skipped`` where `fbs` has None).
     """
     keys = prepared.state_keys
     n_keys = len(keys)
