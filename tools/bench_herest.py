@@ -14,7 +14,8 @@ on this set on a 2-core machine; the target is 0.22 s or less.
 Whole processes (issue 12): ``--tools`` writes the corpus as HTK files
 (USER_D_A parameter files, an MLF, a 5-state full-covariance prototype,
 ``vFloors`` from ``gaitkit hcompv -f 0.01``) into a temporary folder and
-times ``gaitkit hinit``, ``gaitkit hrest`` (from HInit's model) and one
+times ``gaitkit hinit``, ``gaitkit hrest`` (from HInit's model; ``-e 0``, so
+that both tools run the 20 iterations) and one
 ``gaitkit herest`` iteration over the corpus listed 10 times, each as a
 whole process with start-up included, median of ``--proc-repeat`` runs.
 When ``HTK_BIN`` names a folder with HTK 3.4.1's HInit, HRest and HERest,
@@ -258,7 +259,9 @@ def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, par
         argvs = {
             "hinit": lambda who: common + ["-S", "train.scp", "-l", "L", "-o", "L",
                                            "-M", f"{who}/hinit", "proto"],
-            "hrest": lambda who: common + ["-S", "train.scp", "-l", "L",
+            # -e 0: both run HRest's 20 iterations (where each stops by
+            # itself depends on float32 noise, tests/fixtures/README.md)
+            "hrest": lambda who: common + ["-S", "train.scp", "-l", "L", "-e", "0",
                                            "-M", f"{who}/hrest", f"{first}/hinit/L"],
             "herest": lambda who: common + ["-S", "train10.scp", "-H", f"{first}/hrest/L",
                                             "-H", f"{first}/hrest/R", "-M", f"{who}/hmm1",
