@@ -80,6 +80,9 @@ class GaussianScorer:
         (named, with the smallest eigenvalue of its unit-diagonal form).
     """
 
+    #: Frames per product in the full-covariance case.
+    BLOCK_ROWS = 256
+
     def __init__(self, gaussians, names=None):
         gaussians = list(gaussians)
         if not gaussians:
@@ -134,9 +137,12 @@ class GaussianScorer:
         if not self.full:
             maha = (x * x) @ self._inv_var_t - 2.0 * (x @ self._mu_w_t)
             return -0.5 * (maha + self._const)
-        z = (x @ self._chol_cat).reshape(x.shape[0], self.size, self.dim)
-        z -= self._mean_chol
-        maha = np.einsum("tgi,tgi->tg", z, z)
+        # in blocks of frames: the (frames, G, n) product stays in cache
+        maha = np.empty((x.shape[0], self.size))
+        for a in range(0, x.shape[0], self.BLOCK_ROWS):
+            z = (x[a:a + self.BLOCK_ROWS] @ self._chol_cat).reshape(-1, self.size, self.dim)
+            z -= self._mean_chol
+            maha[a:a + self.BLOCK_ROWS] = np.einsum("tgi,tgi->tg", z, z)
         return -0.5 * (maha + self.gconsts)
 
 
