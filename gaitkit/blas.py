@@ -34,6 +34,9 @@ DEFAULT_THREADS = 1
 #: The environment variable that sets the thread count.
 ENV_VAR = "GAITKIT_THREADS"
 
+#: Variables a BLAS or OpenMP library reads when it is loaded.
+LATER_LIBRARIES_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
 #: The largest thread count accepted (a guard against typing errors).
 MAX_THREADS = 1024
 
@@ -100,7 +103,11 @@ def use_threads(threads=None):
     """Set the BLAS thread limit for the rest of the process.
 
     For a command-line run or a long-lived server, where entering a context
-    manager around every call would cost time on the per-frame path.
+    manager around every call would cost time on the per-frame path.  The
+    BLAS libraries already loaded are limited through threadpoolctl; the
+    count is also put in ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and
+    ``MKL_NUM_THREADS`` for a library loaded later (scipy's own OpenBLAS)
+    and for processes started from this one.
 
     Parameters
     ----------
@@ -114,6 +121,11 @@ def use_threads(threads=None):
     """
     count = resolve_threads(threads)
     threadpool_limits(limits=count, user_api="blas")
+    # threadpoolctl reaches only the BLAS libraries loaded by now; another
+    # one loaded later (scipy ships its own OpenBLAS) reads its thread count
+    # from the environment when it starts, so the count goes there too
+    for var in LATER_LIBRARIES_ENV:
+        os.environ[var] = str(count)
     return count
 
 

@@ -95,15 +95,17 @@ def test_models_are_bit_identical_with_one_and_two_threads(work):
 
 
 def test_threads_option_reaches_blas(work):
-    """`--threads 2` sets the limit (seen by a command that prints nothing else)."""
+    """`--threads 2` sets the limit of every BLAS library, also one loaded
+    after the option was applied (seen by a command that prints nothing else)."""
     code = ("from gaitkit.cli.main import cli, COMMANDS; import sys, threadpoolctl, click\n"
             "COMMANDS['probe'] = ('__main__', 'probe', 'probe')\n"
             "@click.command('probe')\n"
             "def probe():\n"
-            "    click.echo(max(l['num_threads'] for l in threadpoolctl.threadpool_info()"
-            " if l['user_api'] == 'blas'))\n"
+            "    import scipy.linalg  # its own OpenBLAS, loaded after the limit was set\n"
+            "    click.echo(sorted({l['num_threads'] for l in threadpoolctl.threadpool_info()"
+            " if l['user_api'] == 'blas'}))\n"
             "cli(sys.argv[1:])\n")
-    for argv, want in ((["--threads", "2", "probe"], "2"), (["probe"], "1")):
+    for argv, want in ((["--threads", "2", "probe"], "[2]"), (["probe"], "[1]")):
         proc = subprocess.run([sys.executable, "-c", code, *argv], env=_env(),
                               capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
