@@ -130,13 +130,15 @@ def use_threads(threads=None):
 
 
 def current_threads():
-    """The BLAS thread limit in force now (what a model folder records).
+    """The BLAS thread limit in force in this process (the largest over its BLAS libraries).
+
+    For handing the same limit to another process (an engine's worker).
 
     Returns
     -------
-    int or None
-        The largest limit among the loaded BLAS libraries; ``None`` when
-        none is loaded yet.
+    int
+        1 when no BLAS library is loaded.
     """
     counts = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
-    return max(counts) if counts else None
+    return max(counts, default=1)
+
