@@ -78,10 +78,10 @@ def test_htk_tools_keep_their_own_short_switches(tmp_path):
 
 def test_counts_add_up_and_one_entry_adds_an_option_everywhere(monkeypatch):
     seen = []
-    threads = GlobalOption(("--threads",), {"type": int, "default": None,
-                                            "help": "BLAS threads."},
-                           apply=lambda settings: seen.append(settings.get("threads")))
-    monkeypatch.setattr(main, "GLOBAL_OPTIONS", GLOBAL_OPTIONS + (threads,))
+    lanes = GlobalOption(("--lanes",), {"type": int, "default": None,
+                                        "help": "a made-up option."},
+                         apply=lambda settings: seen.append(settings.get("lanes")))
+    monkeypatch.setattr(main, "GLOBAL_OPTIONS", GLOBAL_OPTIONS + (lanes,))
 
     @click.group()
     @click.pass_context
@@ -92,16 +92,16 @@ def test_counts_add_up_and_one_entry_adds_an_option_everywhere(monkeypatch):
     @click.pass_context
     def probe(ctx):
         s = ctx.find_root().obj
-        click.echo(f"threads={s['threads']} verbose={s['verbose']} debug={s['debug']}")
+        click.echo(f"lanes={s['lanes']} verbose={s['verbose']} debug={s['debug']}")
 
     main._with_global_options(root)
     main._with_global_options(probe)
     runner = CliRunner()
-    out = runner.invoke(root, ["-v", "--threads", "2", "probe", "-vv", "--debug"]).output
-    assert out == "threads=2 verbose=3 debug=True\n"
-    out = runner.invoke(root, ["probe", "--threads", "4"]).output
-    assert out == "threads=4 verbose=0 debug=False\n"
+    out = runner.invoke(root, ["-v", "--lanes", "2", "probe", "-vv", "--debug"]).output
+    assert out == "lanes=2 verbose=3 debug=True\n"
+    out = runner.invoke(root, ["probe", "--lanes", "4"]).output
+    assert out == "lanes=4 verbose=0 debug=False\n"
     assert seen[-1] == 4
     # added once, however often the group hands the command out
     main._with_global_options(probe)
-    assert sum("--threads" in p.opts for p in probe.params) == 1
+    assert sum("--lanes" in p.opts for p in probe.params) == 1
