@@ -1,11 +1,13 @@
 """``gaitkit serve`` and ``gaitkit replay``: realtime reconstruction over OSC/UDP."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 
 import click
 
+from gaitkit.cli.options import cli_values, click_options
 from gaitkit.errors import UsageError
 
 __all__ = ["serve", "replay"]
@@ -14,96 +16,113 @@ __all__ = ["serve", "replay"]
 def _host_port(ctx, param, value):
     if value is None:
         return None
-    from gaitkit.realtime.server import parse_host_port
+    from gaitkit.realtime.udp import parse_host_port
     try:
         return parse_host_port(value)
     except UsageError as exc:
         raise click.BadParameter(str(exc)) from None
 
 
+def _limits(f):
+    """The server's limits as options (ServerConfig's fields and defaults)."""
+    from gaitkit.realtime.protocol import ServerConfig
+    d = ServerConfig()
+    for opt in reversed([
+        click.option("--max-streams", type=click.IntRange(1, 1024), default=d.max_streams,
+                     show_default=True, help="Reconstructors kept at once (one per stream id "
+                     "or sender); lowered when their frames would not fit in the server's "
+                     "time."),
+        click.option("--eviction", type=click.Choice(["idle", "refuse"]), default=d.eviction,
+                     show_default=True, help="When full: drop a stream idle for "
+                     "--idle-seconds (never an active one), or refuse every newcomer."),
+        click.option("--idle-seconds", type=click.FloatRange(0.1, 86400), show_default=True,
+                     default=d.idle_seconds, help="A stream silent this long may be evicted."),
+        click.option("--rate-limit", type=click.FloatRange(0), default=None,
+                     help="Messages per second per sender (0: no limit) [default: derived "
+                          "from the measured cost of a frame]."),
+        click.option("--burst", type=click.IntRange(1), default=None,
+                     help="Messages a sender may send at once above the rate [default: 2 s "
+                          "of the rate, at least 64]."),
+        click.option("--new-stream-rate", type=click.FloatRange(0.01), show_default=True,
+                     default=d.new_stream_rate, help="New streams per second from one host."),
+        click.option("--max-frame-ms", type=click.FloatRange(0.1), show_default=True,
+                     default=d.max_frame_ms, help="Settings whose frames cost more (ms, "
+                     "measured when built) are refused."),
+        click.option("--max-stream-mb", type=click.FloatRange(0.1), show_default=True,
+                     default=d.max_stream_mb, help="Settings whose reconstructor takes more "
+                     "memory (MB) are refused."),
+        click.option("--max-input", type=click.FloatRange(0, min_open=True),
+                     default=d.max_input, show_default=True,
+                     help="Input values beyond +-this are refused, as NaN and infinity are."),
+        click.option("--secret", envvar="GAITKIT_SECRET", default=None, metavar="TEXT",
+                     help="Shared secret that every control message must end with "
+                          "('secret TEXT'); also from $GAITKIT_SECRET [default: none]."),
+    ]):
+        f = opt(f)
+    return f
+
+
 @click.command("serve")
 @click.argument("model_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--host", default="127.0.0.1", show_default=True,
-              help="Address to listen on (0.0.0.0 for the network).")
+              help="Address to listen on (0.0.0.0 for the network: needs --send-to).")
 @click.option("--port", type=click.IntRange(0, 65535), default=9000, show_default=True,
               help="UDP port to listen on (0: any free port, printed).")
 @click.option("--send-to", callback=_host_port, metavar="HOST:PORT",
-              help="Where output frames, status and errors go [default: back to the sender].")
-@click.option("--max-streams", type=click.IntRange(1, 1024), default=8, show_default=True,
-              help="Reconstructors kept at once (one per stream id or sender).")
-@click.option("--eviction", type=click.Choice(["lru", "refuse"]), default="lru",
-              show_default=True, help="When full: drop the least recently used stream, "
-                                      "or refuse new ones.")
-@click.option("--rate-limit", type=click.FloatRange(0), default=4000.0, show_default=True,
-              help="Messages per second per sender (0: no limit).")
-@click.option("--burst", type=click.IntRange(1), default=1000, show_default=True,
-              help="Messages a sender may send at once above the rate.")
-@click.option("--strategy", default="viterbi", show_default=True, help="Decoder strategy.")
-@click.option("--lag", type=click.IntRange(0), default=0, show_default=True,
-              help="Decoder lag (frames).")
-@click.option("--past", type=click.IntRange(0), default=20, show_default=True,
-              help="P: past state models in the queue.")
-@click.option("--current", type=click.IntRange(1), default=1, show_default=True,
-              help="C: state models pushed per iteration.")
-@click.option("--future", type=click.IntRange(0), default=0, show_default=True,
-              help="F: future state models (F frames of delay).")
-@click.option("--mapping/--no-mapping", default=True, show_default=True,
-              help="Covariance-based mapping of the state models.")
-@click.option("--engine", type=click.Choice(["window", "recursive"]), default=None,
-              help="MLPG engine [default: the reconstructor's, window].")
-@click.option("--covariance", type=click.Choice(["diag", "full"]), default=None,
-              help="MLPG precisions [default: the reconstructor's, diag].")
-@click.option("--calibration", type=click.Choice(["none", "offset", "adaptive"]), default=None,
-              help="Causal input calibration [default: the reconstructor's, none].")
-@click.option("--input-deltas", is_flag=True, default=None,
-              help="Observe the input deltas too (adds their window's delay).")
-@click.option("--assignment", type=click.Choice(["hard", "soft"]), default=None,
-              help="Map with the decoded state (hard) or all states by posterior (soft).")
-@click.option("--shrinkage", type=click.FloatRange(0.0), default=None,
-              help="Ridge shrinkage of the mapping's regressions [default: 0, exact].")
+              help="Where output frames, status and errors go [default: back to the sender; "
+                   "required when --host is not loopback].")
+@_limits
+@click_options()
 @click.option("--stdin", "use_stdin", is_flag=True,
               help="Read frames as lines of numbers on stdin, write output frames on stdout.")
 @click.option("--precision", type=click.IntRange(1, 17), default=9, show_default=True,
               help="Significant digits of the values written in --stdin mode.")
-def serve(model_dir, host, port, send_to, max_streams, eviction, rate_limit, burst,
-          strategy, lag, past, current, future, mapping, engine, covariance, calibration,
-          input_deltas, assignment, shrinkage, use_stdin, precision):
+def serve(model_dir, host, port, send_to, max_streams, eviction, idle_seconds, rate_limit,
+          burst, new_stream_rate, max_frame_ms, max_stream_mb, max_input, secret, use_stdin,
+          precision, **settings):
     """Reconstruct streams of input frames with the model in MODEL_DIR, live.
 
     Over OSC/UDP: send `/gaitkit/frame [id] x1 ... xD` (or `/gaitkit/joints
     [id] name value ...`), receive `/gaitkit/out [id] index label state
-    v1 ... vK`; control with `/gaitkit/reset`, `/gaitkit/config key value`
-    (past, future, lag, mapping, strategy, engine, covariance, calibration,
-    input_deltas, assignment, shrinkage) and `/gaitkit/status`.  With
-    --stdin: one frame per line in, one output frame per line out.
-    """
-    from gaitkit.realtime.server import (ServerConfig, StreamHub, UDPServer,
-                                         model_dir_factory, serve_stdin)
+    v1 ... vK`; control with `/gaitkit/reset`, `/gaitkit/flush`,
+    `/gaitkit/config key value` (any of the settings below, by their name
+    with underscores) and `/gaitkit/status`.  With --stdin: one frame per
+    line in, one output frame per line out, and the same commands as words.
 
-    options = dict(strategy=strategy, lag=lag, past=past, current=current, future=future,
-                   mapping=mapping)
-    # the reconstructor's own defaults unless asked for
-    options.update({k: v for k, v in (("engine", engine), ("covariance", covariance),
-                                      ("calibration", calibration),
-                                      ("input_deltas", input_deltas),
-                                      ("assignment", assignment),
-                                      ("shrinkage", shrinkage)) if v is not None})
-    factory = model_dir_factory(model_dir, **options)
+    Example: gaitkit serve models/ --port 9000 --future 2
+    """
+    from gaitkit.realtime import server as serving
+    from gaitkit.realtime.options import ReconstructorOptions
+
+    try:
+        options = ReconstructorOptions().changed(**cli_values(settings))
+        config = serving.ServerConfig(max_streams=max_streams, eviction=eviction,
+                                      idle_seconds=idle_seconds, send_to=send_to,
+                                      rate_limit=rate_limit, burst=burst,
+                                      new_stream_rate=new_stream_rate,
+                                      max_frame_ms=max_frame_ms, max_stream_mb=max_stream_mb,
+                                      max_input=max_input, secret=secret or None)
+    except UsageError as exc:
+        raise click.UsageError(str(exc)) from None
+    factory = serving.model_dir_factory(model_dir, options)
     if use_stdin:
-        counts = serve_stdin(factory(), precision=precision, factory=factory)
+        counts = serving.serve_stdin(factory, precision=precision,
+                                     config=dataclasses.replace(config, rate_limit=0,
+                                                                error_rate=0, cpu_share=0))
         if counts["errors"]:
             raise click.ClickException(f"{counts['errors']} of {counts['lines']} input "
                                        "lines were refused (see above)")
         return
-    hub = StreamHub(factory, ServerConfig(max_streams=max_streams, eviction=eviction,
-                                          send_to=send_to, rate_limit=rate_limit,
-                                          burst=burst))
-    server = UDPServer(hub, host, port)
+    hub = serving.StreamHub(factory, config)
+    server = serving.UDPServer(hub, host, port)
     bound = server.address
     dest = f"{send_to[0]}:{send_to[1]}" if send_to else "the sender"
+    lim = hub.limits
     click.echo(f"gaitkit serve: listening on {bound[0]}:{bound[1]} (OSC/UDP), "
                f"{hub.input_dim} inputs -> {hub.output_dim} outputs at "
-               f"{hub.frame_rate:g} fps, replies to {dest}", err=True)
+               f"{hub.frame_rate:g} fps, replies to {dest}; a frame costs "
+               f"{lim['frame_ms']:.2f} ms: up to {lim['max_streams']} streams, "
+               f"{lim['rate_limit']:g} messages/s per sender", err=True)
     previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
     try:
         server.serve_forever()

@@ -371,12 +371,18 @@ def _decode_message(data: bytes, offset: int, end: int, source: str) -> OSCMessa
     return OSCMessage(address, tuple(args), tags)
 
 
-def _decode(data: bytes, offset: int, end: int, source: str, depth: int) -> Packet:
+def _decode(data: bytes, offset: int, end: int, source: str, depth: int,
+            limits=(MAX_BUNDLE_DEPTH, None), count=None) -> Packet:
     if end - offset < 4 or (end - offset) % 4:
         raise OSCFormatError(f"an OSC packet is a non-empty multiple of 4 bytes, "
                              f"this one is {end - offset}", source, offset=offset)
     first = data[offset:offset + 1]
     if first == b"/":
+        if count is not None:
+            count[0] += 1
+            if count[0] > limits[1]:
+                raise OSCFormatError(f"a packet carries at most {limits[1]} messages",
+                                     source, offset=offset)
         return _decode_message(data, offset, end, source)
     if first != b"#":
         raise OSCFormatError(f"an OSC packet starts with '/' (message) or '#bundle', "
@@ -384,8 +390,8 @@ def _decode(data: bytes, offset: int, end: int, source: str, depth: int) -> Pack
     if data[offset:offset + 8] != _BUNDLE_HEAD or end - offset < 16:
         raise OSCFormatError("a bundle starts with '#bundle\\0' and an 8-byte time tag",
                              source, offset=offset)
-    if depth >= MAX_BUNDLE_DEPTH:
-        raise OSCFormatError(f"bundles nested more than {MAX_BUNDLE_DEPTH} deep",
+    if depth >= limits[0]:
+        raise OSCFormatError(f"bundles nested more than {limits[0]} deep",
                              source, offset=offset)
     (timetag,) = struct.unpack_from(">Q", data, offset + 8)
     pos = offset + 16
@@ -397,12 +403,14 @@ def _decode(data: bytes, offset: int, end: int, source: str, depth: int) -> Pack
         if size <= 0 or size % 4 or pos + 4 + size > end:
             raise OSCFormatError(f"bundle element size {size} is not a positive multiple of 4 "
                                  f"within the {end - pos - 4} bytes left", source, offset=pos)
-        elements.append(_decode(data, pos + 4, pos + 4 + size, source, depth + 1))
+        elements.append(_decode(data, pos + 4, pos + 4 + size, source, depth + 1, limits,
+                                count))
         pos += 4 + size
     return OSCBundle(timetag, tuple(elements))
 
 
-def decode_packet(data, source: str = "OSC packet") -> Packet:
+def decode_packet(data, source: str = "OSC packet", *, max_depth: int = MAX_BUNDLE_DEPTH,
+                  max_messages: int | None = None) -> Packet:
     """Decode one datagram into an :class:`OSCMessage` or :class:`OSCBundle`.
 
     Parameters
@@ -410,6 +418,11 @@ def decode_packet(data, source: str = "OSC packet") -> Packet:
     data : bytes-like
     source : str
         Named in errors (e.g. the sender's address).
+    max_depth : int
+        Bundles nested deeper are refused (at most :data:`MAX_BUNDLE_DEPTH`).
+    max_messages : int, optional
+        Packets carrying more messages are refused, before the rest is
+        decoded (a server's bound on the work one datagram asks for).
 
     Raises
     ------
@@ -418,7 +431,9 @@ def decode_packet(data, source: str = "OSC packet") -> Packet:
         tags, naming the byte offset.  No other exception escapes.
     """
     data = bytes(data)
-    return _decode(data, 0, len(data), source, 0)
+    limits = (min(int(max_depth), MAX_BUNDLE_DEPTH), max_messages)
+    return _decode(data, 0, len(data), source, 0, limits,
+                   None if max_messages is None else [0])
 
 
 def decode_message(data, source: str = "OSC packet") -> OSCMessage:

@@ -35,6 +35,7 @@ import numpy as np
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.realtime.options import ReconstructorOptions
 from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
@@ -201,40 +202,22 @@ class Reconstructor:
         Step models over the corpus' full vectors (statics, deltas, accels).
     manifest : dict
         The corpus manifest (``gaitkit prepare``).
-    strategy : {"viterbi", "filter", "fixed-lag"}
-        Decoder decision strategy; `lag` frames of delay for fixed-lag.
-    lag : int
-    past, current, future : int
-        P, C, F of the state queue (defaults 20, 1, 0: no added delay).
-    mapping : bool
-        Covariance-based mapping; False gives every frame its state's mean
-        (the "average walk").
-    engine : {"window", "recursive"}
-        MAGE window MLPG over the queue, or the recursive (Kalman) engine.
-    covariance : {"diag", "full"}
-        MLPG with per-dimension precisions or full precision blocks.
-    input_deltas : bool
-        Observe the input deltas as well; they need the delta window's
-        future frames (one frame of delay with HTS windows).
-    calibration : {"none", "offset", "adaptive"}
-    calibration_seconds : float
+    options : ReconstructorOptions, optional
+        Decoder, mapping, queue and engine settings (their help, limits and
+        defaults: :data:`gaitkit.realtime.options.SETTINGS`); the defaults
+        when not given.
     train_mean : ndarray, optional
         Mean of every model dimension over the training data (needed by a
         calibration).
-    network : {"alternating", "free-loop"}
-    shrinkage : float, >= 0
-        Ridge shrinkage of the per-state regressions, relative to the input
-        variances (0, the default, is the exact conditional of the paper).
-        With few training frames per state the exact regression overfits;
-        0.3 to 1 generalises better on the Bandai corpus.
-    assignment : {"hard", "soft"}
-        ``"hard"`` (the paper's): each frame is mapped with its decoded
-        state only.  ``"soft"``: with every state, weighted by the decoder's
-        filtered posteriors (precisions and precision-weighted means
-        summed), which removes the jumps at state changes.
+    **settings
+        Settings by name (``past=10, strategy="filter"``), applied over
+        `options`.
 
     Attributes
     ----------
+    settings : ReconstructorOptions
+    options : dict
+        The same as a dict (for status replies).
     input_dim, output_dim : int
     input_names, output_names : list of str
     frame_rate : float
@@ -242,31 +225,18 @@ class Reconstructor:
         Frames between an input frame and its output frame.
     """
 
-    def __init__(self, model_set, manifest, *, strategy="viterbi", lag=0, past=20, current=1,
-                 future=0, mapping=True, engine="window", covariance="diag",
-                 input_deltas=False, calibration="none", calibration_seconds=2.0,
-                 train_mean=None, network="alternating", assignment="hard", shrinkage=0.0):
-        if engine not in ENGINES:
-            raise UsageError(f"unknown engine {engine!r} (choose {', '.join(ENGINES)})")
-        if assignment not in ASSIGNMENTS:
-            raise UsageError(f"unknown assignment {assignment!r} "
-                             f"(choose {', '.join(ASSIGNMENTS)})")
-        for v, what in ((past, "past"), (current, "current"), (future, "future")):
-            if not (isinstance(v, (int, np.integer)) and v >= 0):
-                raise UsageError(f"{what} must be a whole number >= 0, got {v!r}")
-        if current < 1:
-            raise UsageError(f"current must be >= 1, got {current}")
-        if isinstance(shrinkage, bool) or not (isinstance(shrinkage, (int, float))
-                                               and shrinkage >= 0):
-            raise UsageError(f"shrinkage must be a number >= 0, got {shrinkage!r}")
+    def __init__(self, model_set, manifest, options: ReconstructorOptions | None = None, *,
+                 train_mean=None, **settings):
+        o = options if options is not None else ReconstructorOptions()
+        if settings:
+            o = o.changed(**settings)
+        strategy, lag, past, current, future = o.strategy, o.lag, o.past, o.current, o.future
+        mapping, covariance, input_deltas = o.mapping, o.covariance, o.input_deltas
+        calibration, network, assignment = o.calibration, o.network, o.assignment
         self.model_set = model_set
         self.manifest = manifest
-        self.options = dict(strategy=strategy, lag=int(lag), past=int(past),
-                            current=int(current), future=int(future), mapping=bool(mapping),
-                            engine=engine, covariance=covariance,
-                            input_deltas=bool(input_deltas), calibration=calibration,
-                            calibration_seconds=float(calibration_seconds), network=network,
-                            assignment=assignment, shrinkage=float(shrinkage))
+        self.settings = o
+        self.options = o.as_dict()
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -309,7 +279,7 @@ class Reconstructor:
             state_labels.append((hmm.name, k))
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
         self.mapping = StateMapping(gaussians, map_x, y_dims, covariance=covariance,
-                                    labels=state_labels, warn=False, shrinkage=shrinkage)
+                                    labels=state_labels, warn=False, shrinkage=o.shrinkage)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
@@ -318,7 +288,7 @@ class Reconstructor:
         self._net_labels = [str(m) for m in net.state_model]
         self._net_state_num = np.asarray(net.state_num, dtype=np.intp)
         # synthesis engine
-        if engine == "window":
+        if o.engine == "window":
             self.engine = WindowMLPG(windows, out_static.size, past, current, future,
                                      covariance=covariance)
         elif covariance == "diag":
@@ -335,7 +305,7 @@ class Reconstructor:
         self._train_mean = train_mean
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
-                                       self.frame_rate, calibration_seconds)
+                                       self.frame_rate, o.calibration_seconds)
         # input deltas: the corpus' delta window over the calibrated input,
         # clamped at the take's start (as HCopy does), `right` frames late
         self._delta_win = windows[1] if input_deltas else None
@@ -365,21 +335,29 @@ class Reconstructor:
         self._obs = {}                                 # frame -> observed vector
         self._decisions = deque()                      # (frame, label, state, score)
 
-    def configure(self, **changes) -> None:
-        """Change options (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
+    def configure(self, options: ReconstructorOptions | None = None, **changes) -> None:
+        """Change settings (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
 
-        The reconstructor is rebuilt with the new options (the per-model
-        precomputation runs again) and starts a new take.
+        The reconstructor is rebuilt with the new settings (the per-model
+        precomputation runs again) and starts a new take.  Leaving the
+        fixed-lag strategy without naming a lag sets it to 0.
+
+        Parameters
+        ----------
+        options : ReconstructorOptions, optional
+            All the settings at once (then `changes` apply over them).
+        **changes
+            Settings by name; None values are ignored.
+
+        Raises
+        ------
+        UsageError
+            An unknown setting or a value outside its limits; this
+            reconstructor is then left as it was.
         """
-        unknown = set(changes) - set(self.options)
-        if unknown:
-            raise UsageError(f"unknown reconstructor option(s): {', '.join(sorted(unknown))}")
-        opts = dict(self.options)
-        opts.update({k: v for k, v in changes.items() if v is not None})
-        if opts.get("strategy") != "fixed-lag" and "lag" not in changes:
-            opts["lag"] = 0
+        target = (options if options is not None else self.settings).changed(**changes)
         # build the new one first: a bad option leaves this one as it was
-        new = Reconstructor(self.model_set, self.manifest, train_mean=self._train_mean, **opts)
+        new = Reconstructor(self.model_set, self.manifest, target, train_mean=self._train_mean)
         self.__dict__.update(new.__dict__)
 
     def describe(self) -> dict:

@@ -252,11 +252,11 @@ def test_bad_frames(loaded, take):
 def test_bad_options(loaded):
     with pytest.raises(UsageError, match=r"unknown engine 'kalman'"):
         make(loaded, engine="kalman")
-    with pytest.raises(UsageError, match=r"current must be >= 1, got 0"):
+    with pytest.raises(UsageError, match=r"current must be within 1\.\.30 frames .*got 0"):
         make(loaded, current=0)
-    with pytest.raises(UsageError, match=r"past must be a whole number >= 0, got -1"):
+    with pytest.raises(UsageError, match=r"past must be within 0\.\.300 frames .*got -1"):
         make(loaded, past=-1)
-    with pytest.raises(UsageError, match=r"a grammar network is for offline decoding"):
+    with pytest.raises(UsageError, match=r"network 'grammar' is for offline decoding only"):
         make(loaded, network="grammar")
     model_set, manifest, _ = loaded
     with pytest.raises(UsageError, match=r"a calibration needs the training data's mean"):

@@ -191,9 +191,8 @@ def test_a_real_take_through_serve_equals_the_offline_reconstructor(running, ban
 
 
 # ------------------------------------------------------------------ commands
-def _fake_factory(model_dir, **options):
-    assert set(options) == {"past", "current", "future", "lag", "mapping", "strategy"}
-    kwargs = {k: options[k] for k in ("past", "future", "lag", "mapping", "strategy")}
+def _fake_factory(model_dir, options):
+    kwargs = {k: getattr(options, k) for k in ("past", "future", "lag", "mapping", "strategy")}
     return lambda: FakeReconstructor(4, 3, **kwargs)
 
 
@@ -204,7 +203,7 @@ def test_serve_stdin_command(monkeypatch, tmp_path):
     result = CliRunner().invoke(serve_command, [str(tmp_path), "--stdin", "--future", "1"],
                                 input=text)
     assert result.exit_code == 0, result.output
-    rows = [line.split() for line in result.output.splitlines()]
+    rows = [line.split() for line in result.stdout.splitlines()]
     expected = offline(frames, future=1)
     assert len(rows) == len(expected) == 5
     for row, frame in zip(rows, expected):

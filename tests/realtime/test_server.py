@@ -166,24 +166,29 @@ def test_config_changes_future_and_mapping_of_that_stream_only():
     _assert_same_as_offline(_outs(rb), offline(frames))
 
 
-def test_a_failed_config_restarts_the_stream():
+def test_a_refused_config_leaves_the_stream_as_it_was():
     hub = _hub()
     frame = encode_message("/gaitkit/frame", [1.0] * D)
     hub.handle(frame, ADDR_A)
     (error,) = _errors(hub.handle(encode_message("/gaitkit/config", ["strategy", "beam"]),
                                   ADDR_A))
-    assert error[0] == "bad_config" and "restarted" in error[1]
-    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 0
+    assert error[0] == "bad_config" and "unknown strategy 'beam'" in error[1]
+    # a value the settings accept but the (fake) reconstructor refuses when built aside
+    (error,) = _errors(hub.handle(encode_message("/gaitkit/config", ["strategy", "fixed-lag",
+                                                                     "lag", 2]), ADDR_A))
+    assert error[0] == "bad_config" and "keeps its settings" in error[1]
+    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 1
 
 
 def test_status_answers_counters_and_the_streams_options():
     hub = _hub()
     hub.handle(encode_message("/gaitkit/config", ["s1", "strategy", "filter"]), ADDR_A)
     hub.handle(encode_message("/gaitkit/frame", ["s1", 1.0, 2.0, 3.0, 4.0]), ADDR_A)
-    (message, dest), = _decoded(hub.handle(encode_message("/gaitkit/status", ["s1"]), ADDR_B))
-    assert message.address == "/gaitkit/status" and dest == ADDR_B
+    (message, dest), = _decoded(hub.handle(encode_message("/gaitkit/status", ["s1"]), ADDR_A))
+    assert message.address == "/gaitkit/status" and dest == ADDR_A
     status = dict(zip(message.args[::2], message.args[1::2]))
     assert status["stream"] == "s1" and status["stream.frames"] == 1
+    assert len(status["stream.token"]) == 16
     assert status["stream.reconstructor.strategy"] == "filter"
     assert status["input_dim"] == D and status["output_dim"] == 3 and status["streams"] == 1
     # a sender without a stream gets the server's part only
@@ -211,12 +216,15 @@ def test_config_values(key, value, expected):
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("speed", 1, "unknown config key 'speed'"), ("past", -1, "whole number of frames"),
-    ("future", 1.5, "whole number"), ("lag", "x", "number of frames"),
-    ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "takes a name"),
+    ("speed", 1, "unknown config key 'speed'"),
+    ("past", -1, r"past must be within 0\.\.300 frames \(the limit of this setting\), got -1"),
+    ("past", 1000000, r"past must be within 0\.\.300 frames"),
+    ("future", 1.5, "whole number"), ("lag", "x", "lag takes a whole number in 0..150 frames"),
+    ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "unknown strategy 3"),
     ("input_deltas", "maybe", "input_deltas takes on/off"),
-    ("shrinkage", -0.5, "shrinkage takes a number >= 0"), ("shrinkage", "x", "number >= 0"),
-    ("shrinkage", True, "number >= 0"),
+    ("shrinkage", -0.5, r"shrinkage must be within 0\.\.1e\+06"),
+    ("shrinkage", "x", "shrinkage takes a number"), ("shrinkage", True, "shrinkage takes a number"),
+    ("shrinkage", float("nan"), "shrinkage takes a number"),
 ])
 def test_config_values_refused(key, value, match):
     with pytest.raises(UsageError, match=match):
@@ -237,7 +245,12 @@ def test_config_values_refused(key, value, match):
     (encode_message("/gaitkit/joints", ["in0", 1.0, "knee", 2.0]), "unknown_joint", "'knee'"),
     (encode_message("/gaitkit/joints", ["in0", 1.0]), "missing_joint", "in1, in2, in3"),
     (encode_message("/gaitkit/joints", [1.0, "in0"]), "bad_args", "name/value pairs"),
-    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "whole number"),
+    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "within 0..300"),
+    (encode_message("/gaitkit/frame", [1.0, 1e300, 2.0, 3.0], "fdff"), "out_of_range",
+     r"in1 = 1e\+300"),
+    (encode_bundle([encode_message("/gaitkit/status")] * 65), "malformed", "at most 64"),
+    (encode_bundle([encode_bundle([encode_bundle([encode_message("/gaitkit/status")])])]),
+     "malformed", "nested more than 2 deep"),
     (encode_message("/gaitkit/config", ["strategy", "beam"]), "bad_config", "unknown strategy"),
     (encode_message("/gaitkit/config", []), "bad_args", "key/value pairs"),
     (encode_message("/gaitkit/reset", [1, 2]), "bad_args", "at most a stream id"),
@@ -275,14 +288,23 @@ def test_reconstructor_refusals_and_internal_errors_are_answered():
     _assert_same_as_offline(_outs(replies), offline(good))
 
 
-def test_lru_eviction_keeps_at_most_max_streams():
-    hub = _hub(ServerConfig(max_streams=2))
+def test_only_an_idle_stream_is_evicted_for_a_newcomer():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(max_streams=2, idle_seconds=5), clock=lambda: now[0])
     frame = encode_message("/gaitkit/frame", [1.0] * D)
-    for port in (1, 2, 1, 3):  # 2 is least recently used when 3 arrives
+    for port in (1, 2, 1):
         hub.handle(frame, ("127.0.0.1", port))
+    (error,) = _errors(hub.handle(frame, ("127.0.0.1", 3)))  # both active: refused
+    assert error[0] == "too_many_streams" and "idle_seconds" in error[1]
+    now[0] = 4.0
+    hub.handle(frame, ("127.0.0.1", 1))
+    now[0] = 6.0  # stream 2 idle for 6 s, stream 1 for 2 s
+    assert _outs(hub.handle(frame, ("127.0.0.1", 3)))
     assert hub.n_streams == 2 and hub.counters["streams_evicted"] == 1
     again = _outs(hub.handle(frame, ("127.0.0.1", 1)))
-    assert again[0].args[0] == 2  # stream 1 kept its history
+    assert again[0].args[0] == 3  # stream 1 kept its history
+    now[0] = 20.0
     restarted = _outs(hub.handle(frame, ("127.0.0.1", 2)))
     assert restarted[0].args[0] == 0  # stream 2 was evicted and starts anew
 
@@ -313,7 +335,9 @@ def test_flood_is_limited_per_sender_and_others_go_on():
 def test_fuzzed_datagrams_never_stop_the_hub():
     """4000 damaged datagrams (seed 8), then a good stream still gives the offline frames."""
     rng = np.random.default_rng(8)
-    hub = _hub(ServerConfig(rate_limit=0))
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(rate_limit=0, idle_seconds=1.0), clock=lambda: now[0])
     valid = [encode_message("/gaitkit/frame", [1.0] * D),
              encode_message("/gaitkit/joints", ["in0", 1.0, "in1", 2.0, "in2", 3.0, "in3", 4.0]),
              encode_message("/gaitkit/config", ["past", 3]),
@@ -325,7 +349,9 @@ def test_fuzzed_datagrams_never_stop_the_hub():
         if k % 5 == 0:
             raw = raw[:int(rng.integers(len(raw)))]
         hub.handle(bytes(raw), ("127.0.0.1", 50000 + k % 7))
+        now[0] += 0.01
     assert sum(hub.errors.values()) > 1000 and hub.errors["internal"] == 0
+    now[0] += 2.0  # the fuzzed streams are idle now
     frames = _frames(seed=10, n=5)
     replies = []
     for frame in frames:
@@ -472,19 +498,17 @@ def test_parse_host_port_refuses(text, match):
 
 
 # ----------------------------------------------------------------- stdin mode
-def test_stdin_failed_config_restarts_from_the_factory():
-    made = []
-
-    def factory():
-        made.append(FakeReconstructor(D, 3))
-        return made[-1]
-
+def test_stdin_refused_config_leaves_the_take_going():
     stdout, stderr = io.StringIO(), io.StringIO()
-    lines = "1 2 3 4\nconfig strategy beam\n1 2 3 4\n"
-    counts = serve_stdin(factory(), io.StringIO(lines), stdout, stderr, factory=factory)
-    assert counts["errors"] == 1 and len(made) == 2
-    assert "restarted with the server's options" in stderr.getvalue()
-    assert [line.split()[0] for line in stdout.getvalue().splitlines()] == ["0", "0"]
+    lines = "1 2 3 4\nconfig strategy beam\nconfig past 1000000\n1 2 3 4\n"
+    counts = serve_stdin(lambda: FakeReconstructor(D, 3), io.StringIO(lines), stdout, stderr)
+    assert counts["errors"] == 2
+    errors = stderr.getvalue().splitlines()[2:]
+    assert errors == ["gaitkit: stdin line 2: unknown strategy 'beam' (choose viterbi, filter, "
+                      "fixed-lag)",
+                      "gaitkit: stdin line 3: past must be within 0..300 frames (the limit of "
+                      "this setting), got 1e+06"]
+    assert [line.split()[0] for line in stdout.getvalue().splitlines()] == ["0", "1"]
 
 
 def test_stdin_mode_lines_in_lines_out():
@@ -497,8 +521,10 @@ def test_stdin_mode_lines_in_lines_out():
                          stdout, stderr)
     assert counts["errors"] == 4 and counts["frames"] == 15
     errors = stderr.getvalue().splitlines()
-    assert errors[0] == "gaitkit: stdin line 8: expected 4 values, got 3"
-    assert "NaN" in errors[1] and "not a number" in errors[2] and "unknown command" in errors[3]
+    assert errors[0] == ("gaitkit serve --stdin: one frame per line, 4 values in this order: "
+                         "in0 in1 in2 in3")
+    assert errors[2] == "gaitkit: stdin line 8: a frame takes 4 values, got 3"
+    assert "NaN" in errors[3] and "not a number" in errors[4] and "unknown command" in errors[5]
     out = stdout.getvalue().splitlines()
     status = [line for line in out if line.startswith("# status")]
     assert len(status) == 1 and '"future": 1' in status[0]
