@@ -11,6 +11,8 @@ import sys
 
 import click
 
+from gaitkit.cli.options import cli_values, click_options
+
 __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 
 _config_option = click.option(
@@ -178,53 +180,29 @@ def synthesise(model_dir, out_base, label_file, steps, mode, past, current, futu
 
 
 # ----------------------------------------------------------------- reconstruct
-def _reconstruct_options(f):
-    for opt in reversed([
-        click.option("--past", type=click.IntRange(0, 10000), default=None, help="P (20)."),
-        click.option("--current", type=click.IntRange(1, 10000), default=None, help="C (1)."),
-        click.option("--future", type=click.IntRange(0, 10000), default=None, help="F (0)."),
-        click.option("--no-mapping", is_flag=True, default=False,
-                     help="State means only (no covariance-based mapping)."),
-        click.option("--strategy", type=click.Choice(["viterbi", "filter", "fixed-lag"]),
-                      default=None),
-        click.option("--lag", type=click.IntRange(0, 1000), default=None),
-        click.option("--engine", type=click.Choice(["window", "recursive"]), default=None),
-        click.option("--mlpg", "covariance", type=click.Choice(["diag", "full"]), default=None,
-                     help="MLPG precisions."),
-        click.option("--input-deltas/--no-input-deltas", default=None,
-                     help="Also observe the input deltas (adds DELTAWINDOW frames of delay)."),
-        click.option("--calibration", type=click.Choice(["none", "offset", "adaptive"]),
-                     default=None),
-        click.option("--shrinkage", type=click.FloatRange(0.0, 1e6), default=None,
-                     help="Ridge shrinkage of the mapping's regressions (0: exact, the paper)."),
-        click.option("--assignment", type=click.Choice(["hard", "soft"]), default=None,
-                     help="Map each frame with its decoded state (hard) or with all states "
-                          "weighted by their posteriors (soft)."),
-    ]):
-        f = opt(f)
-    return f
+def _settings_config(config_path, settings, **sections):
+    """The recipe settings with the reconstructor options given on the command line."""
+    from gaitkit.realtime.options import SETTINGS
 
-
-def _synthesis_options(config_path, past, current, future, no_mapping, strategy, lag, engine,
-                       covariance, input_deltas, calibration, assignment=None, shrinkage=None):
-    config = _config(config_path,
-                     synthesis={"past": past, "current": current, "future": future,
-                                "mapping": False if no_mapping else None, "engine": engine,
-                                "covariance": covariance, "input_deltas": input_deltas,
-                                "calibration": calibration, "assignment": assignment,
-                                "shrinkage": shrinkage},
-                     decode={"strategy": strategy, "lag": lag})
-    return config, _recipe_options(config)
+    layered = {k: dict(v) for k, v in sections.items()}
+    for name, value in cli_values(settings).items():
+        section, key = SETTINGS[name].toml
+        layered.setdefault(section, {})[key] = value
+    return _config(config_path, **layered)
 
 
 def _recipe_options(config):
     """The Reconstructor options of a recipe's [synthesis] and [decode]."""
+    from gaitkit.errors import UsageError
     from gaitkit.recipe.config import reconstructor_options
 
     d = config["decode"]
     if d["lag"] and d["strategy"] != "fixed-lag":
         raise click.UsageError("--lag needs --strategy fixed-lag")
-    return reconstructor_options(config)
+    try:
+        return reconstructor_options(config)
+    except UsageError as exc:
+        raise click.UsageError(str(exc)) from None
 
 
 @click.command("reconstruct")
@@ -233,20 +211,22 @@ def _recipe_options(config):
 @click.option("-o", "--output", "output_bvh", required=True, type=click.Path(dir_okay=False),
               help="Full-body BVH to write.")
 @_config_option
-@_reconstruct_options
+@click_options()
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False),
               help="Write per-frame timing percentiles and options as JSON.")
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False),
               help="Write the decoded steps as an HTK label file.")
-def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, future,
-                no_mapping, strategy, lag, engine, covariance, input_deltas, calibration,
-                shrinkage, assignment, stats_path, labels_path):
-    """Reconstruct a take's lower body from its upper body, streamed frame by frame."""
+def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, labels_path,
+                **settings):
+    """Reconstruct a take's lower body from its upper body, streamed frame by frame.
+
+    The settings default to the recipe file's [decode] and [synthesis].
+
+    Example: gaitkit reconstruct models/ walk.bvh -o out/walk_full.bvh --future 2
+    """
     from gaitkit.recipe.reconstruct import reconstruct_file
 
-    _, options = _synthesis_options(config_path, past, current, future, no_mapping, strategy,
-                                    lag, engine, covariance, input_deltas, calibration,
-                                    assignment, shrinkage)
+    options = _recipe_options(_settings_config(config_path, settings))
     stats = reconstruct_file(model_dir, input_bvh, output_bvh, stats_path=stats_path,
                              labels_path=labels_path, **options)
     t = stats["timing"]
@@ -295,17 +275,25 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
 @click.option("--styles", default=None, help="Comma-separated walker styles (default all).")
 @click.option("--takes", type=click.IntRange(2, 20), default=None,
               help="Takes per style (3); the last of each style is the test take.")
-@click.option("--seed", type=int, default=None)
+@click.option("--seed", type=int, default=None, help="Random seed of the synthetic walkers (0).")
 @click.option("--seconds", type=click.FloatRange(2.0, 120.0), default=None,
               help="Length of each synthetic take (8).")
 @click.option("--no-plots", is_flag=True, help="Skip the plots (no matplotlib needed).")
-def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots):
-    """Synthetic corpus -> prepare -> train -> reconstruct -> evaluate -> plots."""
+@click_options()
+def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, **settings):
+    """Synthetic corpus -> prepare -> train -> reconstruct -> evaluate -> plots.
+
+    The reconstructor settings default to the recipe file's [decode] and
+    [synthesis].
+
+    Example: gaitkit demo out/demo --takes 3 --future 2
+    """
     from gaitkit.recipe.demo import run_demo
 
-    config = _config(config_path, synthetic={
+    config = _settings_config(config_path, settings, synthetic={
         "styles": [s.strip() for s in styles.split(",") if s.strip()] if styles else None,
         "takes": takes, "seed": seed, "seconds": seconds})
+    _recipe_options(config)
     bar = _Bar("demo", 6)
     try:
         summary = run_demo(out_dir, config, plots=not no_plots,

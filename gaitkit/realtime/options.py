@@ -334,12 +334,21 @@ def toml_check(section, key, value):
     if name is None:
         return False
     setting = SETTINGS[name]
-    if isinstance(value, str) and value in setting.toml_extra:
-        return True
-    try:
-        setting.check(value)
-    except UsageError as exc:
-        raise UsageError(f"[{section}] {key}: {exc}") from None
+    kind = setting.kind
+    ok = (isinstance(value, bool) if kind is bool else
+          isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float
+          else isinstance(value, int) and not isinstance(value, bool) if kind is int
+          else isinstance(value, str))
+    if not ok:
+        raise UsageError(f"[{section}] {key} must be {kind.__name__}, got {value!r}")
+    if kind is str and value not in setting.choices + setting.toml_extra:
+        raise UsageError(f"[{section}] {key} must be one of "
+                         f"{', '.join(setting.choices + setting.toml_extra)}, got {value!r}")
+    if kind is not str:
+        try:
+            setting.check(value)
+        except UsageError as exc:
+            raise UsageError(f"[{section}] {key}: {exc}") from None
     return True
 
 

@@ -20,21 +20,18 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 from gaitkit.errors import HTKFormatError, UsageError
+from gaitkit.realtime.options import from_recipe, toml_check
 
 __all__ = ["DEFAULTS_TEXT", "default_config", "load_config", "config_digest",
            "corpus_windows_setting", "reconstructor_options"]
 
 DEFAULTS_TEXT = resources.files("gaitkit.recipe").joinpath("defaults.toml").read_text("utf-8")
 
+#: Choices of the settings that are not reconstructor settings (those are
+#: checked by :func:`gaitkit.realtime.options.toml_check`, limits included).
 _CHOICES = {
     ("train", "backend"): ("gaitkit", "htk"),
     ("train", "covariance"): ("full", "diag"),
-    ("decode", "network"): ("alternating", "free-loop", "grammar"),
-    ("decode", "strategy"): ("viterbi", "filter", "fixed-lag"),
-    ("synthesis", "engine"): ("window", "recursive"),
-    ("synthesis", "covariance"): ("diag", "full"),
-    ("synthesis", "calibration"): ("none", "offset", "adaptive"),
-    ("synthesis", "assignment"): ("hard", "soft"),
     ("corpus", "root"): ("none", "position", "height_velocity"),
     ("corpus", "windows"): ("hts", "regression"),
 }
@@ -55,6 +52,11 @@ def default_config() -> dict:
 
 
 def _check_type(path, section, key, value, default):
+    try:
+        if toml_check(section, key, value):
+            return
+    except UsageError as exc:
+        raise HTKFormatError(str(exc), path) from None
     ok = (isinstance(value, bool) if isinstance(default, bool) else
           isinstance(value, (int, float)) and not isinstance(value, bool)
           if isinstance(default, float) else
@@ -184,18 +186,12 @@ def reconstructor_options(config: dict) -> dict:
     Raises
     ------
     UsageError
-        A lag without the fixed-lag strategy.
+        A lag without the fixed-lag strategy, or fixed-lag without a lag.
     """
-    s, d = config["synthesis"], config["decode"]
+    d = config["decode"]
     if d["lag"] and d["strategy"] != "fixed-lag":
         raise UsageError("a decoding lag needs the fixed-lag strategy")
-    return dict(strategy=d["strategy"], lag=d["lag"],
-                network="alternating" if d["network"] == "grammar" else d["network"],
-                past=s["past"], current=s["current"], future=s["future"],
-                mapping=s["mapping"], engine=s["engine"], covariance=s["covariance"],
-                input_deltas=s["input_deltas"], calibration=s["calibration"],
-                calibration_seconds=s["calibration_seconds"], assignment=s["assignment"],
-                shrinkage=s["shrinkage"])
+    return from_recipe(config).as_dict()
 
 
 def config_digest(*parts) -> str:
