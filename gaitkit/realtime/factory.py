@@ -110,8 +110,11 @@ def array_bytes(obj, exclude=()) -> int:
     return total
 
 
-def measure(reconstructor, frame, n: int = 6, exclude=()) -> tuple:
-    """Seconds of CPU per frame (median of `n` pushes) and array bytes.
+def measure(reconstructor, frame, n: int = 24, exclude=()) -> tuple:
+    """Seconds of CPU per frame (median of the last half of `n` pushes) and array bytes.
+
+    The first pushes fill the state queue's past; the later ones cost what
+    a running stream's frames do.
 
     The frames are pushed into `reconstructor` and it is then reset, so
     it starts a new take as if untouched.
@@ -137,4 +140,4 @@ def measure(reconstructor, frame, n: int = 6, exclude=()) -> tuple:
         times.append(time.thread_time() - start)
     nbytes = array_bytes(reconstructor, exclude)
     reconstructor.reset()
-    return float(np.median(times)), int(nbytes)
+    return float(np.median(times[n // 2:])), int(nbytes)
