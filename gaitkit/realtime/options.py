@@ -185,8 +185,8 @@ class ReconstructorOptions:
     Every field is checked against its :class:`Setting` (kind and limits),
     and the lag against the strategy: ``"fixed-lag"`` needs a lag of at
     least 1 frame (with 0 it would decide as ``"viterbi"`` does),
-    ``"viterbi"`` takes none, ``"filter"`` may smooth over one.  See :data:`SETTINGS` for each field's
-    help, limits and recipe key.
+    ``"viterbi"`` takes none, ``"filter"`` may smooth over one.  See
+    :data:`SETTINGS` for each field's help, limits and recipe key.
     """
 
     strategy: str = _setting(
@@ -195,7 +195,8 @@ class ReconstructorOptions:
         choices=("viterbi", "filter", "fixed-lag"), toml=("decode", "strategy"))
     lag: int = _setting(
         0, "Frames of delay of the fixed-lag decoder (at least 1 with strategy fixed-lag, "
-        "0 with viterbi; filter smooths over it).", low=0, high=MAX_LAG, units="frames", toml=("decode", "lag"))
+        "0 with viterbi; filter smooths over it).", low=0, high=MAX_LAG, units="frames",
+        toml=("decode", "lag"))
     network: str = _setting(
         "alternating", "Recognition network without end: alternating steps (L R L ...) or a "
         "free loop of the step models.", choices=("alternating", "free-loop"),

@@ -69,8 +69,13 @@ import numpy as np
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.realtime.factory import measure
 from gaitkit.realtime.options import SETTINGS, parse_pairs
-from gaitkit.realtime.osc import OSCFormatError, decode_packet, encode_message, iter_messages, \
-    osc_string
+from gaitkit.realtime.osc import (
+    OSCFormatError,
+    decode_packet,
+    encode_message,
+    iter_messages,
+    osc_string,
+)
 
 __all__ = ["ServerConfig", "StreamHub", "OSCReplies", "COMMANDS", "ERROR_CODES",
            "status_pairs", "derived_limits"]

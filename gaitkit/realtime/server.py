@@ -22,8 +22,14 @@ from __future__ import annotations
 from gaitkit.realtime.factory import ReconstructorFactory, model_dir_factory
 from gaitkit.realtime.options import SETTINGS
 from gaitkit.realtime.options import parse_value as config_value
-from gaitkit.realtime.protocol import COMMANDS, ERROR_CODES, ServerConfig, StreamHub, \
-    derived_limits, status_pairs
+from gaitkit.realtime.protocol import (
+           COMMANDS,
+           ERROR_CODES,
+           ServerConfig,
+           StreamHub,
+           derived_limits,
+           status_pairs,
+)
 from gaitkit.realtime.stdin import serve_stdin
 from gaitkit.realtime.udp import UDPServer, is_loopback, parse_host_port
 

@@ -16,6 +16,7 @@ import pytest
 from gaitkit.errors import UsageError
 from gaitkit.realtime.osc import decode_packet, encode_bundle, encode_message
 from gaitkit.realtime.server import (ServerConfig, StreamHub, UDPServer, config_value,
+                                     derived_limits,
                                      parse_host_port, serve_stdin)
 from serve_fakes import FakeReconstructor, offline
 
@@ -534,3 +535,137 @@ def test_stdin_mode_lines_in_lines_out():
     for row, frame in zip(rows, expected):
         assert (int(row[0]), row[1], int(row[2])) == (frame.index, frame.label, frame.state)
         np.testing.assert_allclose([float(v) for v in row[3:]], frame.values, rtol=1e-8)
+
+
+# ----------------------------------------------------------------- ownership and limits
+def _status(hub, addr, *args):
+    (message, _), = _decoded(hub.handle(encode_message("/gaitkit/status", list(args)), addr))
+    return dict(zip(message.args[::2], message.args[1::2]))
+
+
+def test_a_stream_belongs_to_its_sender_until_claimed_with_its_token():
+    hub = _hub()
+    frames = _frames(seed=30, n=4)
+    hub.handle(encode_message("/gaitkit/frame", ["p", *frames[0]]), ADDR_A)
+    for raw in (encode_message("/gaitkit/reset", ["p"]), encode_message("/gaitkit/status", ["p"]),
+                encode_message("/gaitkit/config", ["p", "mapping", 0]),
+                encode_message("/gaitkit/flush", ["p"]),
+                encode_message("/gaitkit/frame", ["p", *frames[1]]),
+                encode_message("/gaitkit/claim", ["p", "f" * 16])):
+        (error,) = _errors(hub.handle(raw, ADDR_B))
+        assert error[0] == "not_owner", error
+    token = _status(hub, ADDR_A, "p")["stream.token"]
+    assert hub.handle(encode_message("/gaitkit/claim", ["p", token]), ADDR_B) == []
+    outs = _outs(hub.handle(encode_message("/gaitkit/frame", ["p", *frames[1]]), ADDR_B))
+    assert outs[0].args[:2] == ("p", 1)  # the same take goes on from the new address
+    (error,) = _errors(hub.handle(encode_message("/gaitkit/reset", ["p"]), ADDR_A))
+    assert error[0] == "not_owner"
+
+
+def test_a_secret_is_needed_on_control_messages_only():
+    hub = _hub(ServerConfig(secret="s3cret-words"))
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    assert _outs(hub.handle(frame, ADDR_A))
+    for args in ([], ["secret", "wrong-one"]):
+        (error,) = _errors(hub.handle(encode_message("/gaitkit/reset", args), ADDR_A))
+        assert error[0] == "bad_secret" and "--secret" in error[1]
+    assert hub.handle(encode_message("/gaitkit/reset", ["secret", "s3cret-words"]), ADDR_A) == []
+    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 0
+    config = encode_message("/gaitkit/config", ["future", 1, "secret", "s3cret-words"])
+    assert hub.handle(config, ADDR_A) == []
+    assert _outs(hub.handle(frame, ADDR_A)) == []  # F = 1: one frame of delay now
+
+
+def test_new_streams_are_limited_per_host_and_in_all():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(max_streams=64, new_stream_rate=2, new_stream_total=3),
+                    clock=lambda: now[0])
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    codes = [(_errors(hub.handle(frame, ("127.0.0.1", 1000 + k))) or [("ok",)])[0][0]
+             for k in range(6)]
+    assert codes == ["ok"] * 3 + ["new_stream_rate"] * 3  # the total's burst of 3
+    (error,) = _errors(hub.handle(frame, ("127.0.0.2", 1)))
+    assert error[0] == "new_stream_rate" and "new_stream_total" in error[1]
+    now[0] = 1.0
+    assert _outs(hub.handle(frame, ("127.0.0.2", 1)))  # another host, a second later
+
+
+def test_a_streams_queue_and_cpu_share_are_bounded():
+    hub = _hub(ServerConfig(queue=4, rate_limit=0))
+    bundle = encode_bundle([encode_message("/gaitkit/frame", [1.0] * D)] * 10)
+    replies = hub.receive(bundle, ADDR_A)
+    assert [e[0] for e in _errors(replies)] == ["busy"] * 6
+    while hub.has_work():
+        replies += hub.run_one()
+    assert len(_outs(replies)) == 4
+    # a stream over its share of the server's time has its frames dropped
+    slow = StreamHub(lambda: FakeReconstructor(D, 3, work=400),
+                     ServerConfig(rate_limit=0, cpu_share=0.0005), clock=lambda: 0.0)
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    results = [slow.handle(frame, ADDR_A) for _ in range(400)]
+    texts = [e[1] for r in results for e in _errors(r)]
+    assert slow.errors["busy"] > 100 and texts and all("cpu_share" in t for t in texts)
+    assert slow.counters["frames"] + slow.errors["busy"] == 400
+
+
+def test_the_default_rate_limit_follows_the_cost_of_a_frame():
+    cheap = derived_limits(ServerConfig(), 0.0001, 30.0)
+    assert cheap["max_streams"] == 8 and cheap["rate_limit"] == 1000.0
+    dear = derived_limits(ServerConfig(), 0.0027, 30.0)  # the 2.7 ms a frame
+    assert dear["rate_limit"] >= 60.0
+    # the limits together fit in 80 % of the server's time
+    assert dear["max_streams"] * dear["rate_limit"] * 0.0027 <= 0.8 + 1e-9
+    assert dear["max_streams"] == 4
+    assert derived_limits(ServerConfig(rate_limit=50), 0.0027, 30.0)["rate_limit"] == 50
+
+
+def test_a_non_loopback_address_needs_send_to():
+    with pytest.raises(UsageError, match="needs --send-to HOST:PORT"):
+        UDPServer(_hub(), "0.0.0.0", 0)
+    with UDPServer(_hub(ServerConfig(send_to=("127.0.0.1", 9))), "0.0.0.0", 0) as srv:
+        assert srv.address[0] == "0.0.0.0"
+
+
+def test_udp_config_is_built_aside_and_later_frames_use_it(server):
+    frames = _frames(seed=31, n=6)
+    with _client() as sock:
+        outs = _stream_lockstep(sock, server.address, frames[:2])
+        sock.sendto(encode_message("/gaitkit/config", ["mapping", 0]), server.address)
+        outs += _stream_lockstep(sock, server.address, frames[2:])
+    expected = offline(frames[:2]) + offline(frames[2:], mapping=False)  # a new take
+    _assert_same_as_offline(outs, expected)
+
+
+# ----------------------------------------------------------------- OSC and stdin parity
+@pytest.mark.parametrize("line, osc", [
+    ("1 2 nan 4", encode_message("/gaitkit/frame", [1.0, 2.0, float("nan"), 4.0])),
+    ("1 1e300 3 4", encode_message("/gaitkit/frame", [1.0, 1e300, 3.0, 4.0], "dddd")),
+    ("joints in0 1 in1 2", encode_message("/gaitkit/joints", ["in0", 1.0, "in1", 2.0])),
+    ("joints in0 1 knee 2", encode_message("/gaitkit/joints", ["in0", 1.0, "knee", 2.0])),
+    ("config past 1000000", encode_message("/gaitkit/config", ["past", 1000000])),
+    ("config strategy fixed-lag", encode_message("/gaitkit/config", ["strategy", "fixed-lag"])),
+    ("config speed 3", encode_message("/gaitkit/config", ["speed", 3])),
+    ("reset 1 2", encode_message("/gaitkit/reset", [1, 2])),
+])
+def test_stdin_and_osc_refuse_alike(line, osc):
+    stderr = io.StringIO()
+    serve_stdin(lambda: FakeReconstructor(D, 3), io.StringIO(line + "\n"), io.StringIO(),
+                stderr)
+    (code, text), = _errors(_hub().handle(osc, ADDR_A))
+    assert stderr.getvalue().splitlines()[-1] == f"gaitkit: stdin line 1: {text}", code
+
+
+def test_stdin_flush_and_a_huge_frame_leave_the_take_going():
+    frames = _frames(seed=32, n=5)
+    lines = [" ".join(repr(float(v)) for v in f) for f in frames[:3]]
+    lines += ["1e300 0 0 0"] + [" ".join(repr(float(v)) for v in f) for f in frames[3:]]
+    lines += ["flush"]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    counts = serve_stdin(lambda: FakeReconstructor(D, 3, future=2),
+                         io.StringIO("config future 2\n" + "\n".join(lines) + "\n"),
+                         stdout, stderr)
+    assert counts["errors"] == 1 and "max_input" in stderr.getvalue()
+    rows = [line.split() for line in stdout.getvalue().splitlines()]
+    expected = offline(frames, future=2, flush=True)
+    assert [int(r[0]) for r in rows] == [f.index for f in expected] == list(range(5))

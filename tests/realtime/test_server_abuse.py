@@ -15,12 +15,14 @@ import time
 
 import numpy as np
 import pytest
+from test_serve_reconstructor import (
+    COLUMNS,
+    model_dir,  # noqa: F401 -- the small trained model
+)
 
 from gaitkit.realtime.osc import decode_packet, encode_bundle, encode_message
 from gaitkit.realtime.replay import load_take
 from gaitkit.realtime.server import ServerConfig, StreamHub, UDPServer, model_dir_factory
-from test_serve_reconstructor import COLUMNS
-from test_serve_reconstructor import model_dir  # noqa: F401 -- the small trained model
 
 N_LEGIT = 45  # 1.5 s at 30 fps
 

@@ -34,7 +34,7 @@ def test_every_setting_is_an_option_with_help_of_every_command(command):
         option = _option(cmd, name)
         assert option.opts[0] == "--" + name.replace("_", "-")
         assert option.help and option.help.startswith(setting.help)
-        assert f"[default: " in option.help
+        assert "[default: " in option.help
         if setting.choices:
             assert list(option.type.choices) == list(setting.choices)
         elif setting.kind in (int, float):
