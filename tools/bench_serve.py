@@ -16,11 +16,24 @@ Measured, for 1 and 8 simultaneous streams:
 * **in-process**: the protocol alone (:class:`StreamHub.handle`, no
   sockets), microseconds per frame.
 
+With ``--abuse`` (a model directory is needed: the real reconstructor),
+the server runs with its default limits and a legitimate performer streams
+at the frame rate (stream id ``legit``) alone and then during each attack,
+every attack sent by a separate process (so that the performer's timing
+is not the attacker's): a configuration bomb (bundles of 64
+``/gaitkit/config``), ``past 1000000`` and ``future 100000``, frames of
+1e300, a hijack of ``legit`` from another port, 1000 new source ports, a
+flood of valid frames from one sender, the most expensive settings, and
+seven other streams at full speed.  Printed per condition: the
+performer's median and p99 latency, its frames unanswered, the frames and
+messages the server refused, and the server's RSS growth.
+
 Usage::
 
     python tools/bench_serve.py                       # the fake reconstructor
     python tools/bench_serve.py --model-dir out/demo/models
     python tools/bench_serve.py --json bench_serve.json
+    python tools/bench_serve.py --abuse --model-dir out/bandai/models
 
 Without ``--model-dir`` the reconstructor is the test suite's deterministic
 fake (``tests/realtime/serve_fakes.py``): the figures are then the server's
@@ -60,7 +73,9 @@ def _serve_child(args) -> None:
     from gaitkit.realtime.server import ServerConfig, StreamHub, UDPServer
 
     factory, _ = _factory(args.model_dir, args.fake_dims, args.work)
-    hub = StreamHub(factory, ServerConfig(max_streams=16, rate_limit=0))
+    # --abuse: the server's own default limits; else unlimited, to measure capacity
+    config = ServerConfig() if args.abuse else ServerConfig(max_streams=16, rate_limit=0)
+    hub = StreamHub(factory, config)
     server = UDPServer(hub, "127.0.0.1", 0)
     print(server.address[1], flush=True)
     threading.Thread(target=lambda: (sys.stdin.read(), server.stop()), daemon=True).start()
@@ -150,12 +165,31 @@ def main(argv=None) -> int:
     parser.add_argument("--memory-frames", type=int, default=0,
                         help="also trace memory over this many frames through the hub")
     parser.add_argument("--json", help="write the table as JSON")
+    parser.add_argument("--abuse", action="store_true",
+                        help="the performer alone and during each attack (needs --model-dir)")
+    parser.add_argument("--attack-seconds", type=float, default=6.0,
+                        help="--abuse: seconds of each attack")
+    parser.add_argument("--attacks", help="--abuse: comma-separated attacks (default all)")
+    parser.add_argument("--attack-rate", type=float, default=10000.0,
+                        help="--abuse: datagrams per second each attacker sends at most")
     parser.add_argument("--_serve", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--_attack", help=argparse.SUPPRESS)
+    parser.add_argument("--_to", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     args.fake_dims = tuple(args.fake_dims)
     if args._serve:
         _serve_child(args)
         return 0
+    if args._attack:
+        from bench_serve_abuse import attack
+        attack(args._attack, ("127.0.0.1", args._to), args.attack_seconds, args.fake_dims[0],
+               args.attack_rate)
+        return 0
+    if args.abuse:
+        if not args.model_dir:
+            parser.error("--abuse needs --model-dir (the real reconstructor)")
+        from bench_serve_abuse import run_abuse
+        return run_abuse(args, __file__, ROOT)
 
     from gaitkit.realtime.replay import Take, load_take, query_status, replay_streams
 

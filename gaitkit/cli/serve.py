@@ -45,9 +45,10 @@ def _limits(f):
                           "of the rate, at least 64]."),
         click.option("--new-stream-rate", type=click.FloatRange(0.01), show_default=True,
                      default=d.new_stream_rate, help="New streams per second from one host."),
-        click.option("--max-frame-ms", type=click.FloatRange(0.1), show_default=True,
-                     default=d.max_frame_ms, help="Settings whose frames cost more (ms, "
-                     "measured when built) are refused."),
+        click.option("--max-frame-ms", type=click.FloatRange(0.1), default=None,
+                     help="Settings whose frames cost more (ms, measured when built) are "
+                          "refused [default: what a stream's share of the server's time "
+                          "allows at the frame rate]."),
         click.option("--max-stream-mb", type=click.FloatRange(0.1), show_default=True,
                      default=d.max_stream_mb, help="Settings whose reconstructor takes more "
                      "memory (MB) are refused."),
@@ -108,7 +109,8 @@ def serve(model_dir, host, port, send_to, max_streams, eviction, idle_seconds, r
     if use_stdin:
         counts = serving.serve_stdin(factory, precision=precision,
                                      config=dataclasses.replace(config, rate_limit=0,
-                                                                error_rate=0, cpu_share=0))
+                                                                error_rate=0, cpu_share=0,
+                                                                config_rate=1000.0))
         if counts["errors"]:
             raise click.ClickException(f"{counts['errors']} of {counts['lines']} input "
                                        "lines were refused (see above)")

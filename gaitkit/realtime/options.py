@@ -29,17 +29,19 @@ __all__ = ["Setting", "ReconstructorOptions", "SETTINGS", "MAX_PAST", "MAX_CURRE
            "MAX_FUTURE", "MAX_LAG", "parse_value", "parse_pairs", "toml_check", "toml_keys",
            "from_recipe"]
 
-#: Limits of the state queue and of the decoder's lag (frames): 10 s of
-#: past, 5 s of future and of lag at 30 fps.  A frame's cost grows with
+#: Limits of the state queue and of the decoder's lag (frames): 5 s of
+#: past, 2 s of future and of lag at 30 fps.  A frame's cost grows with
 #: P + C + F (the window MLPG's system) and a stream's memory with P + C + F
-#: and the lag, so these bound both; ``gaitkit serve`` further measures a
+#: and the lag, so these bound both.  Measured on a 24-in/21-out Bandai
+#: model, the dearest settings within them (full precisions, P = 150,
+#: F = 60) take ~37 MB and ~15 ms a frame (the recursive engine with full
+#: precisions and F = 60: ~15 MB, ~57 ms); ``gaitkit serve`` measures each
 #: stream's cost per frame and memory when it builds it, against its own
-#: limits (a full-precision P = 100, F = 30 queue of a 24-in/21-out Bandai
-#: model costs ~20 ms a frame).
-MAX_PAST = 300
+#: limits.
+MAX_PAST = 150
 MAX_CURRENT = 30
-MAX_FUTURE = 150
-MAX_LAG = 150
+MAX_FUTURE = 60
+MAX_LAG = 60
 
 _TRUE = ("1", "on", "true", "yes", "t")
 _FALSE = ("0", "off", "false", "no", "f")
@@ -116,8 +118,7 @@ class Setting:
         UsageError
             Naming the setting and what it accepts.
         """
-        kind = self.kind
-        what = f"{self.name} takes {self._expects()}, got {value!r:.60}"
+        kind = type(self.default)
         if isinstance(value, str) and not strict and kind is not str:
             text = value.strip().lower()
             if kind is bool:
@@ -125,17 +126,17 @@ class Setting:
                     return True
                 if text in _FALSE:
                     return False
-                raise UsageError(what)
+                raise self._refuse(value)
             try:
                 value = float(text)
             except ValueError:
-                raise UsageError(what) from None
+                raise self._refuse(value) from None
         if kind is bool:
             if isinstance(value, bool):
                 return value
             if not strict and isinstance(value, (int, float)) and value in (0, 1):
                 return bool(value)
-            raise UsageError(what)
+            raise self._refuse(value)
         if kind is str:
             if isinstance(value, str) and value in self.toml_extra:
                 raise UsageError(f"{self.name} {value!r} is for offline decoding only; here "
@@ -145,12 +146,12 @@ class Setting:
                                  f"{', '.join(self.choices)})")
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise UsageError(what)
+            raise self._refuse(value)
         if not math.isfinite(value):
-            raise UsageError(what)
+            raise self._refuse(value)
         if kind is int:
             if isinstance(value, float) and (strict or value != int(value)):
-                raise UsageError(what)
+                raise self._refuse(value)
             value = int(value)
         else:
             value = float(value)
@@ -158,6 +159,9 @@ class Setting:
             raise UsageError(f"{self.name} must be within {self.describe_limits()} "
                              f"(the limit of this setting), got {value:g}")
         return value
+
+    def _refuse(self, value) -> UsageError:
+        return UsageError(f"{self.name} takes {self._expects()}, got {value!r:.60}")
 
     def _expects(self) -> str:
         if self.kind is bool:

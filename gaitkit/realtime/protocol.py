@@ -151,10 +151,18 @@ class ServerConfig:
     cpu_share : float, optional
         Fraction of the server's time one stream may use (0: no limit;
         None: 0.8 / max_streams).
-    max_frame_ms : float, ms
-        A configuration whose reconstructor costs more per frame is refused.
+    max_frame_ms : float, optional, ms
+        A configuration whose reconstructor costs more per frame is refused
+        (None: what a stream's `cpu_share` allows at the frame rate, and at
+        least three times the cost of the server's own settings).
     max_stream_mb : float, MB
-        A configuration whose reconstructor holds more memory is refused.
+        A configuration whose reconstructor holds more memory (beyond the
+        model every stream shares) is refused.
+    max_total_mb : float, MB
+        ... or that would take the streams together beyond this.
+    config_rate : float
+        Rebuilds per second of one stream (burst: 3); a configuration
+        beyond is refused (``busy``).  The streams together: twice that.
     max_input : float
         Input values beyond +-max_input are refused (``out_of_range``), as
         NaN and infinity are (``non_finite``); the decoder's scores would
@@ -179,8 +187,10 @@ class ServerConfig:
     new_stream_total: float = 10.0
     queue: int = 32
     cpu_share: float | None = None
-    max_frame_ms: float = 10.0
-    max_stream_mb: float = 32.0
+    max_frame_ms: float | None = None
+    max_stream_mb: float = 16.0
+    max_total_mb: float = 48.0
+    config_rate: float = 1.0
     max_input: float = 1e6
     max_bundle: int = 64
     max_depth: int = 2
@@ -199,8 +209,9 @@ class ServerConfig:
              "new_stream_rate and new_stream_total must be > 0"),
             (self.queue >= 1, "queue must be at least 1"),
             (self.cpu_share is None or 0 <= self.cpu_share <= 1, "cpu_share must be in 0..1"),
-            (self.max_frame_ms > 0 and self.max_stream_mb > 0,
-             "max_frame_ms and max_stream_mb must be > 0"),
+            ((self.max_frame_ms is None or self.max_frame_ms > 0) and self.max_stream_mb > 0
+             and self.max_total_mb > 0 and self.config_rate > 0,
+             "max_frame_ms, max_stream_mb, max_total_mb and config_rate must be > 0"),
             (self.max_input > 0, "max_input must be > 0"),
             (1 <= self.max_bundle <= 1024 and 0 <= self.max_depth <= 8,
              "max_bundle must be in 1..1024 and max_depth in 0..8"),
@@ -220,11 +231,14 @@ def derived_limits(config: ServerConfig, frame_seconds: float, frame_rate: float
     (a performer must be served in real time), and the number of streams
     is lowered when even that does not fit.
 
+    The largest cost of a stream's frame (``max_frame_ms``) is what its
+    share allows at the frame rate.
+
     Returns
     -------
     dict
-        ``max_streams``, ``rate_limit``, ``burst``, ``cpu_share`` and
-        ``frame_ms`` (the measured cost).
+        ``max_streams``, ``rate_limit``, ``burst``, ``cpu_share``,
+        ``max_frame_ms`` and ``frame_ms`` (the measured cost).
     """
     cost = max(float(frame_seconds), 1e-6)
     streams = config.max_streams
@@ -235,8 +249,11 @@ def derived_limits(config: ServerConfig, frame_seconds: float, frame_rate: float
         rate = float(min(1000.0, max(floor, _CAPACITY / (cost * streams))))
     burst = config.burst if config.burst is not None else int(max(64, 2 * rate))
     share = config.cpu_share if config.cpu_share is not None else _CAPACITY / streams
+    frame_ms = config.max_frame_ms
+    if frame_ms is None:
+        frame_ms = max(1e3 * (share or _CAPACITY) / frame_rate, 3e3 * cost)
     return {"max_streams": streams, "rate_limit": rate, "burst": burst, "cpu_share": share,
-            "frame_ms": cost * 1e3}
+            "frame_ms": cost * 1e3, "max_frame_ms": frame_ms}
 
 
 class _Bucket:
@@ -274,7 +291,7 @@ class _Sender:
 class _Stream:
     __slots__ = ("key", "stream_id", "owner", "token", "reconstructor", "options", "queue",
                  "frames", "outputs", "reply_to", "last_seen", "cpu", "building", "cost",
-                 "refused")
+                 "refused", "configs", "nbytes")
 
     def __init__(self, key, stream_id, owner, reconstructor, options, reply_to, now, cpu):
         self.key = key
@@ -292,6 +309,8 @@ class _Stream:
         self.building = False
         self.cost = None
         self.refused = 0
+        self.configs = None
+        self.nbytes = 0
 
     def name(self) -> str:
         return str(self.stream_id) if self.stream_id is not None else \
@@ -392,6 +411,44 @@ class OSCReplies:
         return encode_message("/gaitkit/error", (code, text[:900]), "ss")
 
 
+class _BuildJob:
+    """New settings of one stream, to build (in a thread or a worker) and measure.
+
+    Attributes
+    ----------
+    settings : ReconstructorOptions or None
+        All the settings (None: the factory has no ``build``; the changes
+        are then applied with ``configure`` on a fresh reconstructor).
+    limit : float, s
+        The cost per frame beyond which measuring stops.
+    """
+
+    def __init__(self, hub, addr, options, settings, limit):
+        self.hub, self.addr, self.options = hub, addr, options
+        self.settings, self.limit = settings, limit
+
+    def result(self, outcome) -> tuple:
+        """What :meth:`StreamHub.finish_build` takes."""
+        return self.options, outcome, self.addr
+
+    def run(self) -> tuple:
+        """Build and measure here; :meth:`result` of that."""
+        hub = self.hub
+        try:
+            if self.settings is not None:
+                candidate = hub.factory.build(self.settings)
+            else:
+                candidate = hub.factory()
+                candidate.configure(**self.options)
+            cost, nbytes = measure(candidate, hub._probe, exclude=hub._shared,
+                                   limit=self.limit)
+            return self.result((candidate, cost, nbytes))
+        except Exception as exc:  # noqa: BLE001 -- reported to the sender
+            return self.result(exc)
+
+    __call__ = run
+
+
 class StreamHub:
     """The serve protocol: datagrams or commands in, replies out, streams in between.
 
@@ -445,9 +502,13 @@ class StreamHub:
         self._new_total = _Bucket(self.config.new_stream_total,
                                   max(1.0, self.config.new_stream_total), clock())
         self._ready: deque = deque()  # streams with work, in round-robin order
+        rate = self.config.config_rate
+        self._configs_total = _Bucket(2 * rate, max(3.0, 4 * rate), clock())
         #: None: configurations are built inline; else ``start_build(stream, job)``
         #: runs ``job()`` aside and the transport calls :meth:`finish_build`.
         self.start_build = None
+        #: Incremented whenever the set of :meth:`owners` may have changed.
+        self.owners_version = 0
         self.counters = {"packets": 0, "messages": 0, "frames": 0, "outputs": 0,
                          "streams_created": 0, "streams_evicted": 0, "rebuilds": 0,
                          "configs_merged": 0, "replies": 0, "errors_unanswered": 0,
@@ -463,6 +524,16 @@ class StreamHub:
     def has_work(self) -> bool:
         """Some stream has a message waiting (call :meth:`run_one`)."""
         return bool(self._ready)
+
+    def owners(self) -> set:
+        """The addresses that own a stream now (see :attr:`owners_version`)."""
+        return {stream.owner for stream in self._streams.values()}
+
+    def free_queue(self, addr) -> int:
+        """Messages `addr`'s streams can still queue (the least of them)."""
+        free = [self.config.queue - len(s.queue) for s in self._streams.values()
+                if s.owner == addr]
+        return min(free) if free else self.config.queue
 
     @property
     def n_ready(self) -> int:
@@ -587,6 +658,7 @@ class StreamHub:
             "output_names": " ".join(self.output_names),
             "rate_limit": self.limits["rate_limit"],
             "frame_ms": round(self.limits["frame_ms"], 4),
+            "max_frame_ms": round(self.limits["max_frame_ms"], 4),
         }
         out.update(self.counters)
         out["errors"] = sum(self.errors.values())
@@ -700,7 +772,10 @@ class StreamHub:
         cpu = _Bucket(self.limits["cpu_share"], 5 * self.limits["cpu_share"], now)
         stream = _Stream(key, stream_id, addr, reconstructor, {}, self._reply_to(addr), now,
                          cpu)
+        stream.configs = _Bucket(self.config.config_rate, 3.0, now)
+        stream.nbytes = self.stream_bytes
         streams[key] = stream
+        self.owners_version += 1
         self.counters["streams_created"] += 1
         return stream
 
@@ -753,11 +828,8 @@ class StreamHub:
             except UsageError as exc:
                 raise _Refused("bad_config", str(exc)) from None
             stream = self._stream(stream_id, addr, now)
-            if self.base_options is not None:
-                try:  # the settings together (e.g. a lag that the strategy takes)
-                    self.base_options.changed(**dict(stream.options, **changes))
-                except UsageError as exc:
-                    raise _Refused("bad_config", str(exc)) from None
+            # each value is checked here; the settings together (a lag that the
+            # strategy takes) when the stream's turn comes (_do_config)
             last = stream.queue[-1] if stream.queue else None
             if last is not None and last[0] == "config" and last[2] == addr:
                 last[1].update(changes)       # coalesced: one rebuild for the lot
@@ -773,6 +845,7 @@ class StreamHub:
                     args[1].encode("utf-8", "replace"), stream.token.encode()):
                 raise _Refused("not_owner", f"no stream {stream_id!r} with that token")
             stream.owner = addr
+            self.owners_version += 1
             stream.reply_to = self._reply_to(addr)
             stream.last_seen = now
         else:  # reset, flush, status: at most a stream id
@@ -832,7 +905,7 @@ class StreamHub:
             raise _Refused("busy", f"stream {stream.name()!r} is over its share of "
                                    f"{self.limits['cpu_share']:.3g} of the server's time "
                                    "(cpu_share); frame dropped")
-        start = time.thread_time()
+        start = time.perf_counter()
         try:
             ready = stream.reconstructor.push(frame)
         except (GaitkitError, ValueError, ArithmeticError) as exc:
@@ -846,7 +919,7 @@ class StreamHub:
             raise _Refused("reconstructor", text) from None
         finally:
             if self.limits["cpu_share"] > 0:
-                stream.cpu.tokens -= time.thread_time() - start
+                stream.cpu.tokens -= time.perf_counter() - start
         stream.refused = 0
         stream.frames += 1
         self.counters["frames"] += 1
@@ -885,44 +958,51 @@ class StreamHub:
         self.counters["replies"] += 1
 
     def _do_config(self, stream, changes, replies) -> None:
+        now = self.clock()
+        if stream.configs.refill(now) < 1 or self._configs_total.refill(now) < 1:
+            raise _Refused("busy", f"at most {self.config.config_rate:g} rebuilds per second "
+                                   f"of one stream and {2 * self.config.config_rate:g} of all "
+                                   "(config_rate); this configuration is dropped")
+        stream.configs.take(now)
+        self._configs_total.take(now)
         options = dict(stream.options, **changes)
-        factory = self.factory
-        base = self.base_options
-
-        def job():
+        limit = self.limits["max_frame_ms"] / 1e3
+        factory, base = self.factory, self.base_options
+        settings = None
+        if base is not None and hasattr(factory, "build"):
             try:
-                if base is not None and hasattr(factory, "build"):
-                    candidate = factory.build(base.changed(**options))
-                else:
-                    candidate = factory()
-                    candidate.configure(**options)
-                cost, nbytes = measure(candidate, self._probe, exclude=self._shared)
-                return candidate, cost, nbytes
-            except Exception as exc:  # noqa: BLE001 -- reported to the sender
-                return exc
-
-        addr = stream.owner
+                settings = base.changed(**options)
+            except UsageError as exc:
+                raise _Refused("bad_config", str(exc)) from None
+        job = _BuildJob(self, stream.owner, options, settings, limit)
         self.counters["rebuilds"] += 1
         if self.start_build is None:
-            self._swap(stream, options, job())
+            self._swap(stream, options, job.run()[1])
         else:
             stream.building = True
-            self.start_build(stream, lambda: (options, job(), addr))
+            self.start_build(stream, job)
 
     def _swap(self, stream, options, outcome) -> None:
         if isinstance(outcome, BaseException):
             raise _Refused("bad_config", f"{type(outcome).__name__}: {outcome} (the stream "
                                          "keeps its settings)")
         candidate, cost, nbytes = outcome
-        if cost * 1e3 > self.config.max_frame_ms:
+        if cost * 1e3 > self.limits["max_frame_ms"]:
             raise _Refused("bad_config", f"these settings cost {cost * 1e3:.1f} ms a frame, "
-                                         f"over the server's {self.config.max_frame_ms:g} ms "
-                                         "(max_frame_ms); the stream keeps its settings")
+                                         f"over the server's {self.limits['max_frame_ms']:.3g} "
+                                         "ms (max_frame_ms); the stream keeps its settings")
         if nbytes > self.config.max_stream_mb * 1e6:
             raise _Refused("bad_config", f"these settings take {nbytes / 1e6:.1f} MB, over "
                                          f"the server's {self.config.max_stream_mb:g} MB per "
                                          "stream (max_stream_mb); the stream keeps its "
                                          "settings")
+        total = sum(s.nbytes for s in self._streams.values()) - stream.nbytes + nbytes
+        if total > self.config.max_total_mb * 1e6:
+            raise _Refused("bad_config", f"these settings would take the streams to "
+                                         f"{total / 1e6:.1f} MB, over the server's "
+                                         f"{self.config.max_total_mb:g} MB (max_total_mb); the "
+                                         "stream keeps its settings")
+        stream.nbytes = nbytes
         stream.reconstructor = candidate
         stream.options = options
         stream.cost = cost

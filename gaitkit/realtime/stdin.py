@@ -104,7 +104,7 @@ def serve_stdin(source, stdin=None, stdout=None, stderr=None, *, precision: int 
     stdin = sys.stdin if stdin is None else stdin
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
-    config = config or ServerConfig(rate_limit=0, error_rate=0, cpu_share=0)
+    config = config or ServerConfig(rate_limit=0, error_rate=0, cpu_share=0, config_rate=1000.0)
     hub = StreamHub(_factory(source), config, replies=TextReplies(precision))
     dim = hub.input_dim
     stderr.write(f"gaitkit serve --stdin: one frame per line, {dim} values in this order: "

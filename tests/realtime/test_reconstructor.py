@@ -151,6 +151,7 @@ def test_reset_makes_a_rerun_identical(loaded, tiny_model, take):
 
 @pytest.mark.parametrize("covariance", ["diag", "full"])
 def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
+    take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
     rec = make(loaded, past=T, future=T, covariance=covariance)
     values, frames = rec.run(take)
@@ -161,6 +162,7 @@ def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
 
 
 def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
+    take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
     rec = make(loaded, mapping=False, past=T, future=T)
     values, frames = rec.run(take)
@@ -254,7 +256,7 @@ def test_bad_options(loaded):
         make(loaded, engine="kalman")
     with pytest.raises(UsageError, match=r"current must be within 1\.\.30 frames .*got 0"):
         make(loaded, current=0)
-    with pytest.raises(UsageError, match=r"past must be within 0\.\.300 frames .*got -1"):
+    with pytest.raises(UsageError, match=r"past must be within 0\.\.150 frames .*got -1"):
         make(loaded, past=-1)
     with pytest.raises(UsageError, match=r"network 'grammar' is for offline decoding only"):
         make(loaded, network="grammar")

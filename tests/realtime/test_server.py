@@ -218,9 +218,9 @@ def test_config_values(key, value, expected):
 
 @pytest.mark.parametrize("key, value, match", [
     ("speed", 1, "unknown config key 'speed'"),
-    ("past", -1, r"past must be within 0\.\.300 frames \(the limit of this setting\), got -1"),
-    ("past", 1000000, r"past must be within 0\.\.300 frames"),
-    ("future", 1.5, "whole number"), ("lag", "x", "lag takes a whole number in 0..150 frames"),
+    ("past", -1, r"past must be within 0\.\.150 frames \(the limit of this setting\), got -1"),
+    ("past", 1000000, r"past must be within 0\.\.150 frames"),
+    ("future", 1.5, "whole number"), ("lag", "x", "lag takes a whole number in 0..60 frames"),
     ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "unknown strategy 3"),
     ("input_deltas", "maybe", "input_deltas takes on/off"),
     ("shrinkage", -0.5, r"shrinkage must be within 0\.\.1e\+06"),
@@ -246,7 +246,7 @@ def test_config_values_refused(key, value, match):
     (encode_message("/gaitkit/joints", ["in0", 1.0, "knee", 2.0]), "unknown_joint", "'knee'"),
     (encode_message("/gaitkit/joints", ["in0", 1.0]), "missing_joint", "in1, in2, in3"),
     (encode_message("/gaitkit/joints", [1.0, "in0"]), "bad_args", "name/value pairs"),
-    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "within 0..300"),
+    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "within 0..150"),
     (encode_message("/gaitkit/frame", [1.0, 1e300, 2.0, 3.0], "fdff"), "out_of_range",
      r"in1 = 1e\+300"),
     (encode_bundle([encode_message("/gaitkit/status")] * 65), "malformed", "at most 64"),
@@ -507,7 +507,7 @@ def test_stdin_refused_config_leaves_the_take_going():
     errors = stderr.getvalue().splitlines()[2:]
     assert errors == ["gaitkit: stdin line 2: unknown strategy 'beam' (choose viterbi, filter, "
                       "fixed-lag)",
-                      "gaitkit: stdin line 3: past must be within 0..300 frames (the limit of "
+                      "gaitkit: stdin line 3: past must be within 0..150 frames (the limit of "
                       "this setting), got 1e+06"]
     assert [line.split()[0] for line in stdout.getvalue().splitlines()] == ["0", "1"]
 

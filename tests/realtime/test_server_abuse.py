@@ -135,10 +135,11 @@ def test_config_bomb(server, frames):
 
     _run(server, frames, attack)
     hub = server.hub
-    # 1920 configurations: bundles over the rate limit are refused whole, the
-    # configurations of the others merged; a few dozen rebuilds at most
-    assert hub.errors["flood"] > 0 and hub.counters["configs_merged"] > 200
-    assert 1 <= hub.counters["rebuilds"] < 40
+    # 1920 configurations in 0.5 s: merged while they wait, refused over the
+    # rebuild rate (config_rate, 1/s, burst 3) or the message rate, or left to
+    # the kernel; a handful of rebuilds
+    assert hub.counters["configs_merged"] + hub.errors["busy"] + hub.errors["flood"] > 100
+    assert 1 <= hub.counters["rebuilds"] <= 8
 
 
 def test_past_a_million_is_refused_naming_the_limit(server, frames):
@@ -151,7 +152,7 @@ def test_past_a_million_is_refused_naming_the_limit(server, frames):
     _, replies = _run(server, frames, attack)
     errors = [m.args for m in replies if m.address == "/gaitkit/error"]
     assert errors and all(code == "bad_config" for code, _ in errors)
-    assert "past must be within 0..300 frames" in errors[0][1]
+    assert "past must be within 0..150 frames" in errors[0][1]
 
 
 def test_a_1e300_frame_is_refused_and_the_next_one_answered(server, frames):

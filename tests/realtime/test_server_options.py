@@ -75,7 +75,7 @@ def test_the_deprecated_mlpg_alias_is_hidden_and_still_works(monkeypatch, tmp_pa
 
 @pytest.mark.parametrize("args, match", [
     (["--strategy", "fixed-lag"], "fixed-lag needs a lag of at least 1 frame"),
-    (["--past", "1000000"], r"1000000 is not in the range 0<=x<=300"),
+    (["--past", "1000000"], r"1000000 is not in the range 0<=x<=150"),
 ])
 def test_serve_refuses_what_the_settings_refuse(args, match, tmp_path):
     result = CliRunner().invoke(serve, [str(tmp_path), *args])
