@@ -9,17 +9,31 @@ from __future__ import annotations
 
 import click
 
+from gaitkit.errors import UsageError
 from gaitkit.realtime.options import SETTINGS
 
-__all__ = ["click_options", "cli_values"]
+__all__ = ["click_options", "cli_values", "SettingType"]
+
+
+class SettingType(click.ParamType):
+    """A number read and checked by its :class:`~gaitkit.realtime.options.Setting`
+    (the same rule and message as ``/gaitkit/config`` and the recipe file)."""
+
+    def __init__(self, setting):
+        self.setting = setting
+        self.name = setting.kind.__name__
+
+    def convert(self, value, param, ctx):
+        try:
+            return self.setting.check(value, strict=False)
+        except UsageError as exc:
+            self.fail(str(exc), param, ctx)
 
 
 def _click_type(setting):
     if setting.choices:
         return click.Choice(list(setting.choices))
-    if setting.kind is int:
-        return click.IntRange(int(setting.low), int(setting.high))
-    return click.FloatRange(setting.low, setting.high)
+    return SettingType(setting)
 
 
 def _deprecated_alias(setting):

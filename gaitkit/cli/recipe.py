@@ -12,6 +12,8 @@ import sys
 import click
 
 from gaitkit.cli.options import cli_values, click_options
+from gaitkit.errors import UsageError
+from gaitkit.realtime.options import SETTINGS
 
 __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 
@@ -205,8 +207,6 @@ def synthesise(model_dir, out_base, label_file, steps, mode, past, current, futu
 # ----------------------------------------------------------------- reconstruct
 def _settings_config(config_path, settings, **sections):
     """The recipe settings with the reconstructor options given on the command line."""
-    from gaitkit.realtime.options import SETTINGS
-
     layered = {k: dict(v) for k, v in sections.items()}
     for name, value in cli_values(settings).items():
         section, key = SETTINGS[name].toml
@@ -216,7 +216,6 @@ def _settings_config(config_path, settings, **sections):
 
 def _recipe_options(config):
     """The Reconstructor options of a recipe's [synthesis] and [decode]."""
-    from gaitkit.errors import UsageError
     from gaitkit.recipe.config import reconstructor_options
 
     d = config["decode"]

@@ -38,7 +38,7 @@ def test_every_setting_is_an_option_with_help_of_every_command(command):
         if setting.choices:
             assert list(option.type.choices) == list(setting.choices)
         elif setting.kind in (int, float):
-            assert (option.type.min, option.type.max) == (setting.low, setting.high)
+            assert option.type.setting is setting  # read and checked by the setting
     # every option of these commands has a help text (issue 15)
     for param in cmd.params:
         if isinstance(param, click.Option) and not param.hidden:
@@ -75,7 +75,7 @@ def test_the_deprecated_mlpg_alias_is_hidden_and_still_works(monkeypatch, tmp_pa
 
 @pytest.mark.parametrize("args, match", [
     (["--strategy", "fixed-lag"], "fixed-lag needs a lag of at least 1 frame"),
-    (["--past", "1000000"], r"1000000 is not in the range 0<=x<=150"),
+    (["--past", "1000000"], "past must be within 0..150 frames (the limit of this setting)"),
 ])
 def test_serve_refuses_what_the_settings_refuse(args, match, tmp_path):
     result = CliRunner().invoke(serve, [str(tmp_path), *args])
@@ -93,12 +93,10 @@ def _cli_accepts(name, value) -> bool:
     if setting.kind is bool:
         return isinstance(value, bool)
     option = _option(serve, name)
-    try:
-        option.type.convert(str(value) if not isinstance(value, str) else value, option, None)
+    try:  # the command line gives text
+        option.type.convert(value if isinstance(value, str) else repr(value), option, None)
     except click.BadParameter:
         return False
-    # click reads text: an int option given "3.0" or a float's text is refused there,
-    # so compare the values as the command line can write them
     return True
 
 
