@@ -8,6 +8,7 @@ port, 500 new source ports; and the performer itself sends one frame of
 1 s, and its output index keeps increasing (no restart).  Each test takes
 a few seconds (bounded socket timeouts).
 """
+import re
 import select
 import socket
 import threading
@@ -192,3 +193,23 @@ def test_500_new_ports_never_evict_the_performer(server, frames):
     assert hub.counters["streams_evicted"] == 0
     assert hub.errors["new_stream_rate"] + hub.errors["too_many_streams"] > 400
     assert hub.n_streams <= hub.limits["max_streams"]
+
+
+@pytest.mark.parametrize("config, match", [
+    (ServerConfig(max_frame_ms=1e-4), r"ms a frame, over the server's 0.0001 ms \(max_frame_ms\)"),
+    (ServerConfig(max_stream_mb=0.001), r"MB, over the server's 0.001 MB per stream "
+                                        r"\(max_stream_mb\)"),
+])
+def test_settings_dearer_than_the_limits_are_refused_and_the_stream_goes_on(
+        model_dir, frames, config, match):  # noqa: F811 -- the fixture imported above
+    hub = StreamHub(model_dir_factory(model_dir), config)
+    addr = ("127.0.0.1", 40000)
+    first = hub.handle(encode_message("/gaitkit/frame", list(frames[0])), addr)
+    replies = hub.handle(encode_message("/gaitkit/config", ["future", 2]), addr)
+    (error,) = [m.args for m in (decode_packet(raw) for raw, _ in replies)
+                if m.address == "/gaitkit/error"]
+    assert error[0] == "bad_config" and re.search(match, error[1]), error
+    assert "keeps its settings" in error[1]
+    (out,) = [decode_packet(raw) for raw, _ in
+              hub.handle(encode_message("/gaitkit/frame", list(frames[1])), addr)]
+    assert decode_packet(first[0][0]).args[0] == 0 and out.args[0] == 1  # the same take
