@@ -50,7 +50,8 @@ frame or ``max_stream_mb`` of memory.  New streams: at most
 in all; an active stream is never evicted for a newcomer.
 
 Error codes: :data:`ERROR_CODES`.  Every error is counted; error and
-status replies to one address are rate-limited (``error_rate``).
+status replies to one address are rate-limited (``error_rate``), so that
+a small request cannot be answered with many large replies.
 """
 from __future__ import annotations
 
@@ -512,6 +513,7 @@ class StreamHub:
         self.counters = {"packets": 0, "messages": 0, "frames": 0, "outputs": 0,
                          "streams_created": 0, "streams_evicted": 0, "rebuilds": 0,
                          "configs_merged": 0, "replies": 0, "errors_unanswered": 0,
+                         "status_unanswered": 0,
                          "send_errors": 0}
         self.errors = {code: 0 for code in ERROR_CODES}
 
@@ -856,8 +858,7 @@ class StreamHub:
             stream = self._stream(stream_id, addr, now, create=command == "reset")
             if stream is None:
                 if command == "status":
-                    replies.append((self.replies.status(self.status()), self._reply_to(addr)))
-                    self.counters["replies"] += 1
+                    self._status_reply(replies, addr, self.status(), now)
                 return
             self._enqueue(stream, command, None, addr)
 
@@ -953,9 +954,16 @@ class StreamHub:
         self._send_outputs(stream, ready, replies)
 
     def _do_status(self, stream, payload, replies) -> None:
-        replies.append((self.replies.status(self.status(stream, owner=True)),
-                        self._reply_to(stream.owner)))
-        self.counters["replies"] += 1
+        self._status_reply(replies, stream.owner, self.status(stream, owner=True),
+                           self.clock())
+
+    def _status_reply(self, replies, addr, status, now) -> None:
+        """A status reply, within the address' budget of replies (error_rate)."""
+        if self._sender(addr, now).errors.take(now):
+            replies.append((self.replies.status(status), self._reply_to(addr)))
+            self.counters["replies"] += 1
+        else:
+            self.counters["status_unanswered"] += 1
 
     def _do_config(self, stream, changes, replies) -> None:
         now = self.clock()

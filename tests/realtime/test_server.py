@@ -669,3 +669,14 @@ def test_stdin_flush_and_a_huge_frame_leave_the_take_going():
     rows = [line.split() for line in stdout.getvalue().splitlines()]
     expected = offline(frames, future=2, flush=True)
     assert [int(r[0]) for r in rows] == [f.index for f in expected] == list(range(5))
+
+
+def test_status_replies_are_within_the_reply_budget():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3), ServerConfig(error_rate=5),
+                    clock=lambda: now[0])
+    status = encode_message("/gaitkit/status")
+    answered = sum(len(hub.handle(status, ADDR_A)) for _ in range(100))
+    assert answered == 5 and hub.counters["status_unanswered"] == 95
+    now[0] = 1.0
+    assert len(hub.handle(status, ADDR_A)) == 1
