@@ -16,6 +16,7 @@ import pytest
 from gaitkit.errors import UsageError
 from gaitkit.realtime.osc import decode_packet, encode_bundle, encode_message
 from gaitkit.realtime.server import (ServerConfig, StreamHub, UDPServer, config_value,
+                                     derived_limits,
                                      parse_host_port, serve_stdin)
 from serve_fakes import FakeReconstructor, offline
 
@@ -166,24 +167,29 @@ def test_config_changes_future_and_mapping_of_that_stream_only():
     _assert_same_as_offline(_outs(rb), offline(frames))
 
 
-def test_a_failed_config_restarts_the_stream():
+def test_a_refused_config_leaves_the_stream_as_it_was():
     hub = _hub()
     frame = encode_message("/gaitkit/frame", [1.0] * D)
     hub.handle(frame, ADDR_A)
     (error,) = _errors(hub.handle(encode_message("/gaitkit/config", ["strategy", "beam"]),
                                   ADDR_A))
-    assert error[0] == "bad_config" and "restarted" in error[1]
-    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 0
+    assert error[0] == "bad_config" and "unknown strategy 'beam'" in error[1]
+    # a value the settings accept but the (fake) reconstructor refuses when built aside
+    (error,) = _errors(hub.handle(encode_message("/gaitkit/config", ["strategy", "fixed-lag",
+                                                                     "lag", 2]), ADDR_A))
+    assert error[0] == "bad_config" and "keeps its settings" in error[1]
+    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 1
 
 
 def test_status_answers_counters_and_the_streams_options():
     hub = _hub()
     hub.handle(encode_message("/gaitkit/config", ["s1", "strategy", "filter"]), ADDR_A)
     hub.handle(encode_message("/gaitkit/frame", ["s1", 1.0, 2.0, 3.0, 4.0]), ADDR_A)
-    (message, dest), = _decoded(hub.handle(encode_message("/gaitkit/status", ["s1"]), ADDR_B))
-    assert message.address == "/gaitkit/status" and dest == ADDR_B
+    (message, dest), = _decoded(hub.handle(encode_message("/gaitkit/status", ["s1"]), ADDR_A))
+    assert message.address == "/gaitkit/status" and dest == ADDR_A
     status = dict(zip(message.args[::2], message.args[1::2]))
     assert status["stream"] == "s1" and status["stream.frames"] == 1
+    assert len(status["stream.token"]) == 16
     assert status["stream.reconstructor.strategy"] == "filter"
     assert status["input_dim"] == D and status["output_dim"] == 3 and status["streams"] == 1
     # a sender without a stream gets the server's part only
@@ -211,12 +217,15 @@ def test_config_values(key, value, expected):
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("speed", 1, "unknown config key 'speed'"), ("past", -1, "whole number of frames"),
-    ("future", 1.5, "whole number"), ("lag", "x", "number of frames"),
-    ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "takes a name"),
+    ("speed", 1, "unknown config key 'speed'"),
+    ("past", -1, r"past must be within 0\.\.150 frames \(the limit of this setting\), got -1"),
+    ("past", 1000000, r"past must be within 0\.\.150 frames"),
+    ("future", 1.5, "whole number"), ("lag", "x", "lag takes a whole number in 0..60 frames"),
+    ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "unknown strategy 3"),
     ("input_deltas", "maybe", "input_deltas takes on/off"),
-    ("shrinkage", -0.5, "shrinkage takes a number >= 0"), ("shrinkage", "x", "number >= 0"),
-    ("shrinkage", True, "number >= 0"),
+    ("shrinkage", -0.5, r"shrinkage must be within 0\.\.1e\+06"),
+    ("shrinkage", "x", "shrinkage takes a number"), ("shrinkage", True, "shrinkage takes a number"),
+    ("shrinkage", float("nan"), "shrinkage takes a number"),
 ])
 def test_config_values_refused(key, value, match):
     with pytest.raises(UsageError, match=match):
@@ -237,7 +246,12 @@ def test_config_values_refused(key, value, match):
     (encode_message("/gaitkit/joints", ["in0", 1.0, "knee", 2.0]), "unknown_joint", "'knee'"),
     (encode_message("/gaitkit/joints", ["in0", 1.0]), "missing_joint", "in1, in2, in3"),
     (encode_message("/gaitkit/joints", [1.0, "in0"]), "bad_args", "name/value pairs"),
-    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "whole number"),
+    (encode_message("/gaitkit/config", ["past", -2]), "bad_config", "within 0..150"),
+    (encode_message("/gaitkit/frame", [1.0, 1e300, 2.0, 3.0], "fdff"), "out_of_range",
+     r"in1 = 1e\+300"),
+    (encode_bundle([encode_message("/gaitkit/status")] * 65), "malformed", "at most 64"),
+    (encode_bundle([encode_bundle([encode_bundle([encode_message("/gaitkit/status")])])]),
+     "malformed", "nested more than 2 deep"),
     (encode_message("/gaitkit/config", ["strategy", "beam"]), "bad_config", "unknown strategy"),
     (encode_message("/gaitkit/config", []), "bad_args", "key/value pairs"),
     (encode_message("/gaitkit/reset", [1, 2]), "bad_args", "at most a stream id"),
@@ -275,14 +289,23 @@ def test_reconstructor_refusals_and_internal_errors_are_answered():
     _assert_same_as_offline(_outs(replies), offline(good))
 
 
-def test_lru_eviction_keeps_at_most_max_streams():
-    hub = _hub(ServerConfig(max_streams=2))
+def test_only_an_idle_stream_is_evicted_for_a_newcomer():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(max_streams=2, idle_seconds=5), clock=lambda: now[0])
     frame = encode_message("/gaitkit/frame", [1.0] * D)
-    for port in (1, 2, 1, 3):  # 2 is least recently used when 3 arrives
+    for port in (1, 2, 1):
         hub.handle(frame, ("127.0.0.1", port))
+    (error,) = _errors(hub.handle(frame, ("127.0.0.1", 3)))  # both active: refused
+    assert error[0] == "too_many_streams" and "idle_seconds" in error[1]
+    now[0] = 4.0
+    hub.handle(frame, ("127.0.0.1", 1))
+    now[0] = 6.0  # stream 2 idle for 6 s, stream 1 for 2 s
+    assert _outs(hub.handle(frame, ("127.0.0.1", 3)))
     assert hub.n_streams == 2 and hub.counters["streams_evicted"] == 1
     again = _outs(hub.handle(frame, ("127.0.0.1", 1)))
-    assert again[0].args[0] == 2  # stream 1 kept its history
+    assert again[0].args[0] == 3  # stream 1 kept its history
+    now[0] = 20.0
     restarted = _outs(hub.handle(frame, ("127.0.0.1", 2)))
     assert restarted[0].args[0] == 0  # stream 2 was evicted and starts anew
 
@@ -313,7 +336,9 @@ def test_flood_is_limited_per_sender_and_others_go_on():
 def test_fuzzed_datagrams_never_stop_the_hub():
     """4000 damaged datagrams (seed 8), then a good stream still gives the offline frames."""
     rng = np.random.default_rng(8)
-    hub = _hub(ServerConfig(rate_limit=0))
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(rate_limit=0, idle_seconds=1.0), clock=lambda: now[0])
     valid = [encode_message("/gaitkit/frame", [1.0] * D),
              encode_message("/gaitkit/joints", ["in0", 1.0, "in1", 2.0, "in2", 3.0, "in3", 4.0]),
              encode_message("/gaitkit/config", ["past", 3]),
@@ -325,7 +350,9 @@ def test_fuzzed_datagrams_never_stop_the_hub():
         if k % 5 == 0:
             raw = raw[:int(rng.integers(len(raw)))]
         hub.handle(bytes(raw), ("127.0.0.1", 50000 + k % 7))
+        now[0] += 0.01
     assert sum(hub.errors.values()) > 1000 and hub.errors["internal"] == 0
+    now[0] += 2.0  # the fuzzed streams are idle now
     frames = _frames(seed=10, n=5)
     replies = []
     for frame in frames:
@@ -472,19 +499,17 @@ def test_parse_host_port_refuses(text, match):
 
 
 # ----------------------------------------------------------------- stdin mode
-def test_stdin_failed_config_restarts_from_the_factory():
-    made = []
-
-    def factory():
-        made.append(FakeReconstructor(D, 3))
-        return made[-1]
-
+def test_stdin_refused_config_leaves_the_take_going():
     stdout, stderr = io.StringIO(), io.StringIO()
-    lines = "1 2 3 4\nconfig strategy beam\n1 2 3 4\n"
-    counts = serve_stdin(factory(), io.StringIO(lines), stdout, stderr, factory=factory)
-    assert counts["errors"] == 1 and len(made) == 2
-    assert "restarted with the server's options" in stderr.getvalue()
-    assert [line.split()[0] for line in stdout.getvalue().splitlines()] == ["0", "0"]
+    lines = "1 2 3 4\nconfig strategy beam\nconfig past 1000000\n1 2 3 4\n"
+    counts = serve_stdin(lambda: FakeReconstructor(D, 3), io.StringIO(lines), stdout, stderr)
+    assert counts["errors"] == 2
+    errors = stderr.getvalue().splitlines()[2:]
+    assert errors == ["gaitkit: stdin line 2: unknown strategy 'beam' (choose viterbi, filter, "
+                      "fixed-lag)",
+                      "gaitkit: stdin line 3: past must be within 0..150 frames (the limit of "
+                      "this setting), got 1e+06"]
+    assert [line.split()[0] for line in stdout.getvalue().splitlines()] == ["0", "1"]
 
 
 def test_stdin_mode_lines_in_lines_out():
@@ -497,8 +522,10 @@ def test_stdin_mode_lines_in_lines_out():
                          stdout, stderr)
     assert counts["errors"] == 4 and counts["frames"] == 15
     errors = stderr.getvalue().splitlines()
-    assert errors[0] == "gaitkit: stdin line 8: expected 4 values, got 3"
-    assert "NaN" in errors[1] and "not a number" in errors[2] and "unknown command" in errors[3]
+    assert errors[0] == ("gaitkit serve --stdin: one frame per line, 4 values in this order: "
+                         "in0 in1 in2 in3")
+    assert errors[2] == "gaitkit: stdin line 8: a frame takes 4 values, got 3"
+    assert "NaN" in errors[3] and "not a number" in errors[4] and "unknown command" in errors[5]
     out = stdout.getvalue().splitlines()
     status = [line for line in out if line.startswith("# status")]
     assert len(status) == 1 and '"future": 1' in status[0]
@@ -508,3 +535,148 @@ def test_stdin_mode_lines_in_lines_out():
     for row, frame in zip(rows, expected):
         assert (int(row[0]), row[1], int(row[2])) == (frame.index, frame.label, frame.state)
         np.testing.assert_allclose([float(v) for v in row[3:]], frame.values, rtol=1e-8)
+
+
+# ----------------------------------------------------------------- ownership and limits
+def _status(hub, addr, *args):
+    (message, _), = _decoded(hub.handle(encode_message("/gaitkit/status", list(args)), addr))
+    return dict(zip(message.args[::2], message.args[1::2]))
+
+
+def test_a_stream_belongs_to_its_sender_until_claimed_with_its_token():
+    hub = _hub()
+    frames = _frames(seed=30, n=4)
+    hub.handle(encode_message("/gaitkit/frame", ["p", *frames[0]]), ADDR_A)
+    for raw in (encode_message("/gaitkit/reset", ["p"]), encode_message("/gaitkit/status", ["p"]),
+                encode_message("/gaitkit/config", ["p", "mapping", 0]),
+                encode_message("/gaitkit/flush", ["p"]),
+                encode_message("/gaitkit/frame", ["p", *frames[1]]),
+                encode_message("/gaitkit/claim", ["p", "f" * 16])):
+        (error,) = _errors(hub.handle(raw, ADDR_B))
+        assert error[0] == "not_owner", error
+    token = _status(hub, ADDR_A, "p")["stream.token"]
+    assert hub.handle(encode_message("/gaitkit/claim", ["p", token]), ADDR_B) == []
+    outs = _outs(hub.handle(encode_message("/gaitkit/frame", ["p", *frames[1]]), ADDR_B))
+    assert outs[0].args[:2] == ("p", 1)  # the same take goes on from the new address
+    (error,) = _errors(hub.handle(encode_message("/gaitkit/reset", ["p"]), ADDR_A))
+    assert error[0] == "not_owner"
+
+
+def test_a_secret_is_needed_on_control_messages_only():
+    hub = _hub(ServerConfig(secret="s3cret-words"))
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    assert _outs(hub.handle(frame, ADDR_A))
+    for args in ([], ["secret", "wrong-one"]):
+        (error,) = _errors(hub.handle(encode_message("/gaitkit/reset", args), ADDR_A))
+        assert error[0] == "bad_secret" and "--secret" in error[1]
+    assert hub.handle(encode_message("/gaitkit/reset", ["secret", "s3cret-words"]), ADDR_A) == []
+    assert _outs(hub.handle(frame, ADDR_A))[0].args[0] == 0
+    config = encode_message("/gaitkit/config", ["future", 1, "secret", "s3cret-words"])
+    assert hub.handle(config, ADDR_A) == []
+    assert _outs(hub.handle(frame, ADDR_A)) == []  # F = 1: one frame of delay now
+
+
+def test_new_streams_are_limited_per_host_and_in_all():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3),
+                    ServerConfig(max_streams=64, new_stream_rate=2, new_stream_total=3),
+                    clock=lambda: now[0])
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    codes = [(_errors(hub.handle(frame, ("127.0.0.1", 1000 + k))) or [("ok",)])[0][0]
+             for k in range(6)]
+    assert codes == ["ok"] * 3 + ["new_stream_rate"] * 3  # the total's burst of 3
+    (error,) = _errors(hub.handle(frame, ("127.0.0.2", 1)))
+    assert error[0] == "new_stream_rate" and "new_stream_total" in error[1]
+    now[0] = 1.0
+    assert _outs(hub.handle(frame, ("127.0.0.2", 1)))  # another host, a second later
+
+
+def test_a_streams_queue_and_cpu_share_are_bounded():
+    hub = _hub(ServerConfig(queue=4, rate_limit=0))
+    bundle = encode_bundle([encode_message("/gaitkit/frame", [1.0] * D)] * 10)
+    replies = hub.receive(bundle, ADDR_A)
+    assert [e[0] for e in _errors(replies)] == ["busy"] * 6
+    while hub.has_work():
+        replies += hub.run_one()
+    assert len(_outs(replies)) == 4
+    # a stream over its share of the server's time has its frames dropped
+    slow = StreamHub(lambda: FakeReconstructor(D, 3, work=400),
+                     ServerConfig(rate_limit=0, cpu_share=0.0005), clock=lambda: 0.0)
+    frame = encode_message("/gaitkit/frame", [1.0] * D)
+    results = [slow.handle(frame, ADDR_A) for _ in range(400)]
+    texts = [e[1] for r in results for e in _errors(r)]
+    assert slow.errors["busy"] > 100 and texts and all("cpu_share" in t for t in texts)
+    assert slow.counters["frames"] + slow.errors["busy"] == 400
+
+
+def test_the_default_rate_limit_follows_the_cost_of_a_frame():
+    cheap = derived_limits(ServerConfig(), 0.0001, 30.0)
+    assert cheap["max_streams"] == 8 and cheap["rate_limit"] == 1000.0
+    dear = derived_limits(ServerConfig(), 0.0027, 30.0)  # the issue's 2.7 ms a frame
+    assert dear["rate_limit"] >= 60.0
+    # the limits together fit in 80 % of the server's time
+    assert dear["max_streams"] * dear["rate_limit"] * 0.0027 <= 0.8 + 1e-9
+    assert dear["max_streams"] == 4
+    assert derived_limits(ServerConfig(rate_limit=50), 0.0027, 30.0)["rate_limit"] == 50
+
+
+def test_a_non_loopback_address_needs_send_to():
+    with pytest.raises(UsageError, match="needs --send-to HOST:PORT"):
+        UDPServer(_hub(), "0.0.0.0", 0)
+    with UDPServer(_hub(ServerConfig(send_to=("127.0.0.1", 9))), "0.0.0.0", 0) as srv:
+        assert srv.address[0] == "0.0.0.0"
+
+
+def test_udp_config_is_built_aside_and_later_frames_use_it(server):
+    frames = _frames(seed=31, n=6)
+    with _client() as sock:
+        outs = _stream_lockstep(sock, server.address, frames[:2])
+        sock.sendto(encode_message("/gaitkit/config", ["mapping", 0]), server.address)
+        outs += _stream_lockstep(sock, server.address, frames[2:])
+    expected = offline(frames[:2]) + offline(frames[2:], mapping=False)  # a new take
+    _assert_same_as_offline(outs, expected)
+
+
+# ----------------------------------------------------------------- OSC and stdin parity
+@pytest.mark.parametrize("line, osc", [
+    ("1 2 nan 4", encode_message("/gaitkit/frame", [1.0, 2.0, float("nan"), 4.0])),
+    ("1 1e300 3 4", encode_message("/gaitkit/frame", [1.0, 1e300, 3.0, 4.0], "dddd")),
+    ("joints in0 1 in1 2", encode_message("/gaitkit/joints", ["in0", 1.0, "in1", 2.0])),
+    ("joints in0 1 knee 2", encode_message("/gaitkit/joints", ["in0", 1.0, "knee", 2.0])),
+    ("config past 1000000", encode_message("/gaitkit/config", ["past", 1000000])),
+    ("config strategy fixed-lag", encode_message("/gaitkit/config", ["strategy", "fixed-lag"])),
+    ("config speed 3", encode_message("/gaitkit/config", ["speed", 3])),
+    ("reset 1 2", encode_message("/gaitkit/reset", [1, 2])),
+])
+def test_stdin_and_osc_refuse_alike(line, osc):
+    stderr = io.StringIO()
+    serve_stdin(lambda: FakeReconstructor(D, 3), io.StringIO(line + "\n"), io.StringIO(),
+                stderr)
+    (code, text), = _errors(_hub().handle(osc, ADDR_A))
+    assert stderr.getvalue().splitlines()[-1] == f"gaitkit: stdin line 1: {text}", code
+
+
+def test_stdin_flush_and_a_huge_frame_leave_the_take_going():
+    frames = _frames(seed=32, n=5)
+    lines = [" ".join(repr(float(v)) for v in f) for f in frames[:3]]
+    lines += ["1e300 0 0 0"] + [" ".join(repr(float(v)) for v in f) for f in frames[3:]]
+    lines += ["flush"]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    counts = serve_stdin(lambda: FakeReconstructor(D, 3, future=2),
+                         io.StringIO("config future 2\n" + "\n".join(lines) + "\n"),
+                         stdout, stderr)
+    assert counts["errors"] == 1 and "max_input" in stderr.getvalue()
+    rows = [line.split() for line in stdout.getvalue().splitlines()]
+    expected = offline(frames, future=2, flush=True)
+    assert [int(r[0]) for r in rows] == [f.index for f in expected] == list(range(5))
+
+
+def test_status_replies_are_within_the_reply_budget():
+    now = [0.0]
+    hub = StreamHub(lambda: FakeReconstructor(D, 3), ServerConfig(error_rate=5),
+                    clock=lambda: now[0])
+    status = encode_message("/gaitkit/status")
+    answered = sum(len(hub.handle(status, ADDR_A)) for _ in range(100))
+    assert answered == 5 and hub.counters["status_unanswered"] == 95
+    now[0] = 1.0
+    assert len(hub.handle(status, ADDR_A)) == 1
