@@ -31,6 +31,7 @@ import time
 
 import numpy as np
 
+from gaitkit.blas import current_threads
 from gaitkit.decode import hvite, results
 from gaitkit.decode.hvite import HViteOptions
 from gaitkit.decode.results import HResultsOptions
@@ -499,5 +500,5 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         json.dump(_train_stats(corpus_dir, manifest, train), f)
     with atomic_write(j("recipe.json"), "w") as f:
         json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
-                   "report": report}, f, indent=1)
+                   "blas_threads": current_threads(), "report": report}, f, indent=1)
     return report
