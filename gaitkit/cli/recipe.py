@@ -7,6 +7,7 @@ and calls one function of :mod:`gaitkit.recipe`.
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import click
@@ -79,6 +80,23 @@ class _StageTimes:
         if not _quiet():
             click.echo(f"{self.prefix}: {stage} {now - self.last:.1f} s", err=True)
         self.last = now
+
+
+def _check_order(command, model_dir, corpus_dir):
+    """Refuse a corpus given where the model folder goes (and the other way), with a hint.
+
+    A model folder has ``hmmdefs``; a prepared corpus has ``manifest.json``
+    and no ``hmmdefs``.
+    """
+    def kind(folder):
+        if os.path.isfile(os.path.join(folder, "hmmdefs")):
+            return "model"
+        return "corpus" if os.path.isfile(os.path.join(folder, "manifest.json")) else None
+    if kind(model_dir) == "corpus" and kind(corpus_dir) in ("model", None):
+        raise UsageError(
+            f"{model_dir} is not a gaitkit model folder: hmmdefs is missing; it is a prepared "
+            f"corpus: are the corpus and model folder arguments swapped? (gaitkit {command} "
+            f"MODEL_DIR CORPUS_DIR)")
 
 
 def _renamed(value, old, new):
@@ -197,6 +215,7 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
     """
     from gaitkit.recipe.decode import decode_corpus
 
+    _check_order("decode", model_dir, corpus_dir)
     config = _config(config_path)
     d = config["decode"]
     strategy = strategy or d["strategy"]
@@ -363,6 +382,7 @@ def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_
         write_results
     from gaitkit.recipe.evaluate import evaluate as run
 
+    _check_order("evaluate", model_dir, corpus_dir)
     config = _config(config_path)
     e = config["evaluate"]
     base = _recipe_options(config)          # the recipe's settings, as gaitkit demo uses them

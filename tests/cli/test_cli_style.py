@@ -168,3 +168,24 @@ def test_decode_fixed_lag_needs_a_lag(tmp_path):
     assert res.exit_code == 2
     assert "gaitkit: error: --strategy fixed-lag needs --lag N (N >= 1 frames of delay)" in \
         res.stderr
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    import warnings
+
+    from gaitkit.errors import GaitkitWarning
+    sys.path.insert(0, str(ROOT / "tests" / "recipe"))
+    from tiny_recipe import tiny_recipe_fixture
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)
+        return tiny_recipe_fixture(tmp_path_factory)
+
+
+@pytest.mark.parametrize("command", ["decode", "evaluate"])
+def test_swapped_folders_get_a_hint(tiny, command):
+    res = run(command, tiny.corpus, tiny.models)
+    assert res.exit_code == 1, res.output
+    assert (f"gaitkit: error: {tiny.corpus} is not a gaitkit model folder: hmmdefs is missing; "
+            "it is a prepared corpus: are the corpus and model folder arguments swapped? "
+            f"(gaitkit {command} MODEL_DIR CORPUS_DIR)") in res.stderr
