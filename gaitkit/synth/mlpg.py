@@ -45,10 +45,15 @@ from scipy import sparse
 from scipy.linalg import blas, lapack
 
 from gaitkit.errors import ConvergenceError, GaitkitError
+from gaitkit.synth import _jit
 from gaitkit.synth.windows import as_windows, edge_mask
 
 __all__ = ["MLPGSystem", "mlpg", "mlpg_weighted", "pdf_sequence", "weight_means",
            "solve_banded_many"]
+
+# Load the compiled kernels (numba, optional) with the module, so that a
+# first solve does not pay numba's import.
+_jit.kernels()
 
 # A dense operator is used while it stays this small (elements); beyond
 # that a sparse one keeps batch MLPG linear in T.
@@ -178,6 +183,75 @@ def band_tail_solve(ab, rhs, kd, first) -> np.ndarray:
     return x.reshape(d, k).T
 
 
+# Band work buffers of the LAPACK fallback stay below this many values
+# (a few dimensions at a time): the memory of a long utterance's solve is
+# then the output plus ~20 MB, not a band of every dimension at once.
+_CHUNK_VALUES = 1_000_000
+
+
+def _diag_lapack(windows, keep, values, precisions, weighted, kd, out, fail):
+    """Batch diagonal MLPG with LAPACK, a few dimensions at a time.
+
+    For each block of dimensions the band of ``W^T P W`` (LAPACK's lower
+    band storage, all the block's systems one after the other) and
+    ``W^T P mu`` are accumulated with one array operation per pair of
+    window taps, then factored and solved in place (``dpbtrf``,
+    ``dpbtrs``).  Fills and returns `out`, shape (n, dim).
+    """
+    n, dim = out.shape
+    chunk = max(1, min(dim, _CHUNK_VALUES // (n * (kd + 1))))
+    dropped = [np.flatnonzero(~keep[:, w]) for w in range(len(windows))]
+    for d0 in range(0, dim, chunk):
+        d1 = min(dim, d0 + chunk)
+        c = d1 - d0
+        band = np.zeros((kd + 1, c, n))          # band[u, i, t] = A_i[t + u, t]
+        rhs = np.zeros((c, n))
+        pm = np.empty((c, n))
+        bm = np.empty((c, n))
+        tmp = np.empty((c, n))
+        for w, win in enumerate(windows):
+            cols = slice(w * dim + d0, w * dim + d1)
+            np.copyto(pm, precisions[:, cols].T)
+            if weighted:
+                np.copyto(bm, values[:, cols].T)
+            else:
+                np.multiply(values[:, cols].T, pm, out=bm)
+            if dropped[w].size:
+                pm[:, dropped[w]] = 0.0
+                bm[:, dropped[w]] = 0.0
+            taps = [(j, cj) for j, cj in zip(range(win.left, win.right + 1),
+                                             win.coefficients) if cj != 0.0]
+            for j, cj in taps:
+                lo, hi = max(0, -j), min(n, n - j)      # rows whose tap j is inside
+                if hi <= lo:
+                    continue
+                m = hi - lo
+                np.multiply(bm[:, lo:hi], cj, out=tmp[:, :m])
+                rhs[:, lo + j:hi + j] += tmp[:, :m]
+                for k, ck in taps:
+                    if k > j:
+                        break
+                    lo2 = max(lo, -k)
+                    if hi <= lo2:
+                        continue
+                    m = hi - lo2
+                    np.multiply(pm[:, lo2:hi], cj * ck, out=tmp[:, :m])
+                    band[j - k, :, lo2 + k:hi + k] += tmp[:, :m]
+        del pm, bm, tmp
+        # LAPACK's lower band storage of the c systems one after the other:
+        # (kd + 1, c * n), Fortran order, i.e. (c, n, kd + 1) in C order
+        ab = np.ascontiguousarray(band.transpose(1, 2, 0)).reshape(c * n, kd + 1).T
+        del band
+        low, info = lapack.dpbtrf(ab, lower=1, overwrite_ab=1)
+        if info != 0:
+            fail(info + d0 * n if info > 0 else info, per_dim=True)
+        x, info = lapack.dpbtrs(low, rhs.reshape(c * n, 1), lower=1, overwrite_b=1)
+        if info != 0:
+            fail(info, per_dim=True)
+        out[:, d0:d1] = x.reshape(c, n).T
+    return out
+
+
 class MLPGSystem:
     """The structure of the MLPG normal equations for a fixed number of
     frames, computed once; :meth:`solve` only fills in the numbers.
@@ -197,10 +271,13 @@ class MLPGSystem:
 
     Notes
     -----
-    Diagonal case: the band of ``W^T P W`` of every dimension is
-    ``Map @ p`` and the right-hand side ``Wt @ b`` with two precomputed
-    (dense for small windows, sparse for long utterances) matrices, so a
-    solve is two matrix products, one transpose and one ``dpbsv`` call.
+    Diagonal case: :meth:`solve` accumulates the band of ``W^T P W`` and
+    ``W^T P mu`` straight from the frame arrays (no per-frame blocks, no
+    map over the whole utterance) and solves it in place, dimension by
+    dimension with the compiled kernel when numba is installed, else a few
+    dimensions at a time with LAPACK ``dpbtrf``/``dpbtrs`` (see
+    ``tools/bench_mlpg.py``).  The window engine's tail solve
+    (:meth:`_solve_diag_tail`) uses two precomputed dense maps instead.
     """
 
     def __init__(self, windows, n_frames, dim, *, covariance="diag", drop_edges=True,
@@ -227,10 +304,10 @@ class MLPGSystem:
         self.span = max(w.right - w.left for w in self.windows)
         self._lo = min(w.left for w in self.windows)
         self._hi = max(w.right for w in self.windows)
-        if self.covariance == "diag":
-            self._build_diag()
-        else:
+        if self.covariance == "full":
             self._build_full()
+        # the diagonal case needs no structure beyond `keep`, except the
+        # dense maps of _solve_diag_tail (built on first use)
 
     # ----------------------------------------------------------- diagonal
     def _build_diag(self):
@@ -281,6 +358,7 @@ class MLPGSystem:
         """
         maps = getattr(self, "_tail", None)
         if maps is None:
+            self._build_diag()
             n, kd = self.n_frames, self.span
             m = self._map.toarray() if sparse.issparse(self._map) else self._map
             wt = self._wt.toarray() if sparse.issparse(self._wt) else self._wt
@@ -317,17 +395,37 @@ class MLPGSystem:
         except _NotPositive as exc:
             self._fail(exc.info, per_dim=True)
 
-    def _solve_diag(self, weighted, precisions):
-        n, nw, d, kd = self.n_frames, self.n_windows, self.dim, self.span
-        p = precisions.reshape(n * nw, d)
-        b = weighted.reshape(n * nw, d)
-        band = self._map @ p                                   # ((kd+1) n, d)
-        ab = np.ascontiguousarray(band.reshape(kd + 1, n, d).transpose(0, 2, 1)).reshape(kd + 1, d * n)
-        rhs = (self._wt @ b).T.reshape(d * n, 1)
-        _, x, info = lapack.dpbsv(ab, rhs, lower=1, overwrite_ab=1, overwrite_b=1)
-        if info != 0:
-            self._fail(info, per_dim=True)
-        return x.reshape(d, n).T
+    def _solve_diag(self, values, precisions, weighted=True):
+        """All dimensions' solutions, shape (n_frames, dim).
+
+        The band and right-hand side are accumulated straight from the
+        frame arrays, a few dimensions at a time, and solved in place:
+        by the compiled kernel (:mod:`gaitkit.synth._jit`) when numba is
+        installed, else with LAPACK (``dpbtrf``/``dpbtrs``).  `values` are
+        weighted means (``weighted=True``) or means.
+        """
+        kern = _jit.kernels()
+        out = np.empty((self.n_frames, self.dim))
+        if kern is not None:
+            left, coef = self._tap_table()
+            bad = kern.band_mlpg(left, coef, self._keep_u8(), values, precisions,
+                                 bool(weighted), self.span, out)
+            if bad >= 0:
+                self._fail(bad + 1, per_dim=True)
+            return out
+        return _diag_lapack(self.windows, self.keep, values, precisions, weighted,
+                            self.span, out, self._fail)
+
+    def _tap_table(self):
+        """Window lefts (nw,) and coefficients (nw, max width), for the kernels."""
+        width = max(w.right - w.left + 1 for w in self.windows)
+        coef = np.zeros((self.n_windows, width))
+        for i, w in enumerate(self.windows):
+            coef[i, :w.right - w.left + 1] = w.coefficients
+        return np.array([w.left for w in self.windows], dtype=np.int64), coef
+
+    def _keep_u8(self):
+        return np.ascontiguousarray(self.keep, dtype=np.uint8)
 
     # --------------------------------------------------------------- full
     def _coef_table(self):
@@ -443,6 +541,9 @@ class MLPGSystem:
         """
         means = np.asarray(means, dtype=np.float64)
         precisions = np.asarray(precisions, dtype=np.float64)
+        if self.covariance == "diag":
+            means, precisions = self._check(means, precisions)
+            return self._solve_diag(means, precisions, weighted=False)
         if self.covariance == "full":
             mask = np.repeat(self.keep, self.dim, axis=1).astype(np.float64)
             precisions = precisions * mask[:, :, None] * mask[:, None, :]

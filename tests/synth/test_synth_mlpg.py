@@ -1,14 +1,19 @@
 """Batch MLPG against a dense reference, windows, worked example (seeded)."""
+import importlib
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from gaitkit.errors import ConvergenceError, GaitkitError, HTKFormatError
-from gaitkit.synth.mlpg import MLPGSystem, mlpg, mlpg_weighted, pdf_sequence
+from gaitkit.synth import _jit
+from gaitkit.synth.mlpg import MLPGSystem, _diag_lapack, mlpg, mlpg_weighted, pdf_sequence
 from gaitkit.synth.windows import (Window, as_windows, edge_mask, hts_windows, read_window,
                                    regression_windows, window_matrix)
 
 SEED = 20261213
+# the module (gaitkit.synth's `mlpg` attribute is the function)
+mlpg_module = importlib.import_module("gaitkit.synth.mlpg")
 
 
 def dense_diag(mu, prec, wins):
@@ -86,15 +91,77 @@ def test_full_with_diagonal_blocks_equals_diag():
     np.testing.assert_allclose(mlpg(mu, full), mlpg(mu, prec), rtol=0, atol=1e-11)
 
 
-def test_long_utterance_uses_sparse_operator_and_agrees():
+def test_long_utterance_agrees():
     rng = np.random.default_rng(SEED + 8)
     T, D = 600, 2
     mu = rng.normal(size=(T, 3 * D))
     prec = rng.uniform(0.5, 2.0, size=mu.shape)
-    sysm = MLPGSystem(hts_windows(), T, D)
-    assert not isinstance(sysm._map, np.ndarray)            # sparse beyond the dense limit
     np.testing.assert_allclose(mlpg(mu, prec), dense_diag(mu, prec, hts_windows()),
                                rtol=0, atol=1e-9)
+
+
+def _map_solution(system, weighted, prec):
+    """The band-map solve (the batch solution before the direct kernels,
+    still the window engine's tail solve), every frame."""
+    return system._solve_diag_tail(weighted, prec, 0)
+
+
+_KERNEL_WINDOWS = [hts_windows(), regression_windows(2, 2), regression_windows(1, 1, order=1),
+                   [(0, 0, [1.0]), (0, 2, [1.0, -1.0, 0.5])]]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 9), st.sampled_from(range(len(_KERNEL_WINDOWS))),
+       st.booleans(), st.integers(0, 2**31 - 1))
+def test_direct_kernels_equal_band_map_solution(T, D, w, drop_edges, seed):
+    # The compiled kernel (when numba is installed) and the LAPACK path
+    # both equal the band-map solution on random systems.
+    wins = as_windows(_KERNEL_WINDOWS[w])
+    rng = np.random.default_rng(seed)
+    mu = rng.normal(size=(T, len(wins) * D))
+    prec = rng.uniform(0.1, 10.0, size=mu.shape)
+    system = MLPGSystem(wins, T, D, drop_edges=drop_edges)
+    ref = _map_solution(system, mu * prec, prec)
+    np.testing.assert_allclose(system.solve_means(mu, prec), ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(system.solve(mu * prec, prec), ref, rtol=0, atol=1e-10)
+    out = np.empty((T, D))
+    _diag_lapack(system.windows, system.keep, mu, prec, False, system.span, out,
+                 system._fail)
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-10)
+
+
+def test_lapack_path_in_several_blocks(monkeypatch):
+    # Few values per block: the dimensions are solved a block at a time.
+    monkeypatch.setattr(mlpg_module, "_CHUNK_VALUES", 50)
+    rng = np.random.default_rng(SEED + 9)
+    T, D = 30, 5
+    mu = rng.normal(size=(T, 3 * D))
+    prec = rng.uniform(0.5, 2.0, size=mu.shape)
+    system = MLPGSystem(hts_windows(), T, D)
+    out = np.empty((T, D))
+    _diag_lapack(system.windows, system.keep, mu * prec, prec, True, system.span, out,
+                 system._fail)
+    np.testing.assert_allclose(out, dense_diag(mu, prec, hts_windows()), rtol=0, atol=1e-10)
+    prec[T // 2, 3] = 0.0                              # no static precision at (frame 15, dim 3)
+    prec[T // 2, D + 3] = prec[T // 2, 2 * D + 3] = 0.0
+    prec[T // 2 + 1, D + 3] = prec[T // 2 - 1, D + 3] = 0.0
+    prec[T // 2 + 1, 2 * D + 3] = prec[T // 2 - 1, 2 * D + 3] = 0.0
+    with pytest.raises(ConvergenceError, match="dimension 3, frame 15"):
+        _diag_lapack(system.windows, system.keep, mu * prec, prec, True, system.span, out,
+                     system._fail)
+
+
+@pytest.mark.skipif(_jit.kernels() is None, reason="numba not installed")
+def test_kernel_names_the_frame_without_precision():
+    rng = np.random.default_rng(SEED + 10)
+    T, D = 30, 5
+    mu = rng.normal(size=(T, 3 * D))
+    prec = rng.uniform(0.5, 2.0, size=mu.shape)
+    prec[15, 3] = 0.0
+    for w in (1, 2):
+        prec[14:17, w * D + 3] = 0.0
+    with pytest.raises(ConvergenceError, match="dimension 3, frame 15"):
+        mlpg(mu, prec)
 
 
 @settings(max_examples=30, deadline=None)
