@@ -82,7 +82,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg
 
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import ConvergenceError, GaitkitError
+from gaitkit.synth import _jit
 from gaitkit.synth.mlpg import MLPGSystem, _check_covariance, solve_banded_many
 from gaitkit.synth.queue import StateQueue
 from gaitkit.synth.windows import as_windows, edge_mask
@@ -191,8 +192,18 @@ class WindowMLPG(ReactiveEngine):
         # here; the shorter ones occur only in the first frames of a take
         # and are built on first use, then kept.
         self._systems = {}
-        self._system(self.queue.capacity)
         self.emitted = 0
+        # diagonal covariances: the compiled information-form filters when
+        # numba is installed (same values to rounding), else the queue and
+        # banded solves below
+        kern = _jit.kernels() if self.covariance == "diag" else None
+        self._fast = None
+        self._n = 0
+        if kern is not None and _LagFilters.supports(self.windows):
+            self._fast = _LagFilters(kern, self.windows, self.dim, self.queue.capacity,
+                                     self.current + self.future - 1)
+        else:
+            self._system(self.queue.capacity)
 
     def _system(self, n):
         system = self._systems.get(n)
@@ -204,6 +215,28 @@ class WindowMLPG(ReactiveEngine):
     def reset(self):
         self.queue.reset()
         self.emitted = 0
+        self._n = 0
+        if self._fast is not None:
+            self._fast.reset()
+
+    def _push_fast(self, weighted_mean, precision):
+        b = np.ascontiguousarray(weighted_mean, dtype=np.float64)
+        p = np.ascontiguousarray(precision, dtype=np.float64)
+        if b.shape != (self.vec_size,) or p.shape != (self.vec_size,):
+            raise GaitkitError(f"a frame has {self.vec_size} values, got shapes {b.shape} "
+                               f"and {p.shape}")
+        t = self._n
+        self._n = t + 1
+        cap = self.queue.capacity
+        fast = self._fast
+        if t + 1 - self.emitted >= self.current + self.future:
+            lags, out = fast.lags(t - self.emitted, self.current)
+            fast.push(t, p, b, t % cap, max(0, t + 1 - cap) % cap, lags, out)
+            self.emitted += self.current
+            return out.copy()
+        lags, out = fast.lags(0, 0)
+        fast.push(t, p, b, t % cap, -1, lags, out)
+        return self._empty()
 
     def _solve(self, n_out, n_window):
         system = self._system(n_window)
@@ -229,16 +262,30 @@ class WindowMLPG(ReactiveEngine):
 
     def push(self, mean, precision) -> np.ndarray:
         """Push one frame's model; returns the frames that became ready."""
+        if self._fast is not None:
+            precision = np.asarray(precision, dtype=np.float64)
+            return self._push_fast(np.asarray(mean, dtype=np.float64) * precision, precision)
         self.queue.push(mean, precision)
         return self._ready()
 
     def push_weighted(self, weighted_mean, precision) -> np.ndarray:
         """Push one frame given ``P mu`` and ``P``."""
+        if self._fast is not None:
+            return self._push_fast(weighted_mean, precision)
         self.queue.push_weighted(weighted_mean, precision)
         return self._ready()
 
     def flush(self) -> np.ndarray:
         """Output the frames still waiting, the end of the take as edge."""
+        if self._fast is not None:
+            left = self._n - self.emitted
+            if left <= 0:
+                return self._empty()
+            cap = self.queue.capacity
+            lags, out = self._fast.lags(left - 1, left)
+            self._fast.output(self._n - 1, max(0, self._n - cap) % cap, lags, out)
+            self.emitted = self._n
+            return out.copy()
         pushed = self.queue.pushed
         left = pushed - self.emitted
         if left <= 0:
@@ -278,7 +325,7 @@ class WindowMLPG(ReactiveEngine):
         -------
         ndarray, shape (T, dim)
         """
-        if self.covariance != "diag" or self.queue.capacity > _BATCH_MAX_WINDOW:
+        if self.covariance != "diag":
             return super().run_weighted(weighted_means, precisions)
         b = np.asarray(weighted_means, dtype=np.float64)
         p = np.asarray(precisions, dtype=np.float64)
@@ -286,6 +333,12 @@ class WindowMLPG(ReactiveEngine):
         if b.shape != (T, self.vec_size) or p.shape != (T, self.vec_size):
             raise GaitkitError(f"run_weighted takes (T, {self.vec_size}) weighted means and "
                                f"precisions, got {b.shape} and {p.shape}")
+        if self._fast is not None:
+            out = self._fast.run(p, b, True, self.current, self.future)
+            self._n = self.emitted = T
+            return out
+        if self.queue.capacity > _BATCH_MAX_WINDOW:
+            return super().run_weighted(b, p)
         self.reset()
         out = np.empty((T, self.dim))
         if T == 0:
@@ -327,6 +380,142 @@ class WindowMLPG(ReactiveEngine):
                 out[start + first:start + first + count] = x[first:first + count, e]
         self.emitted = T
         return out
+
+class _LagFilters:
+    """Streaming diagonal MLPG as information-form filters (compiled kernel).
+
+    Each filter holds, per static dimension, the Schur complement of the
+    last ``span`` frames (every older frame eliminated, its information
+    kept) and, for the frames already eliminated that still have to come
+    out, their values as ``x_f = c + k . x_frontier`` (the Cholesky row of
+    their elimination, carried forward: an RTS-style backward step in
+    closed form).  A push adds the window rows the new frame completes
+    (each touches only the last ``span + 1`` frames), eliminates the frame
+    no later row can reach, and solves the ``span`` frontier unknowns; an
+    output at lag L is then a frontier value (L < span) or one dot
+    product.  Cost and memory per push are fixed whatever the stream's
+    length: O(S d (span + 1)^2 + S d R span).
+
+    ``slots`` filters with anchors one frame apart give :class:`WindowMLPG`
+    (the filter anchored at the window's first frame drops the rows that
+    reach before it: HMGenS's edge rule for that window); one filter
+    anchored at frame 0 gives :class:`RecursiveMLPG` (infinite past).
+
+    Parameters
+    ----------
+    kern : namespace from :func:`gaitkit.synth._jit.kernels`
+    windows : list of Window
+    dim : int
+    slots : int
+    max_lag : int
+        Largest lag asked for (F + C - 1 for the window engine, F for the
+        recursive one).
+    prior : float
+        Precision given to a frame without static precision (0: none,
+        then such a frame is an error).
+    """
+
+    def __init__(self, kern, windows, dim, slots, max_lag, prior=0.0):
+        self.kern = kern
+        nw = len(windows)
+        lo = min(w.left for w in windows)
+        hi = max(w.right for w in windows)
+        self.span = span = hi - lo
+        width = max(w.right - w.left + 1 for w in windows)
+        self.left = np.array([w.left for w in windows], dtype=np.int64)
+        self.right = np.array([w.right for w in windows], dtype=np.int64)
+        self.coef = np.zeros((nw, width))
+        for i, w in enumerate(windows):
+            self.coef[i, :w.right - w.left + 1] = w.coefficients
+        self.slots = S = int(slots)
+        R = max(0, max_lag - span + 1)
+        d = int(dim)
+        n1, H, J, pk = span + 1, hi + 1, width, max(span, 1)
+        wrows = span * span + 2 * span + 2
+        # one float and one int buffer hold the whole state (the kernel
+        # takes them as two arguments, see _jit._views); the attributes
+        # below are views into them, in the kernel's order
+        sizes = [H * nw * d, H * nw * d, nw * J, S * n1 * n1 * d, S * n1 * d, S * R * d,
+                 S * R * pk * d, wrows * d]
+        self._fs = np.zeros(sum(sizes))
+        self._ist = np.zeros(8 + 2 * nw + S, dtype=np.int64)
+        self._ist[:8] = S, n1, d, nw, J, H, R, wrows
+        offsets = np.cumsum([0] + sizes)
+        part = [self._fs[offsets[i]:offsets[i + 1]] for i in range(len(sizes))]
+        self.hist_p = part[0].reshape(H, nw, d)
+        self.hist_b = part[1].reshape(H, nw, d)
+        coef, self.coef = self.coef, part[2].reshape(nw, J)
+        self.coef[:] = coef
+        # the static dimensions innermost: the kernel's loops run over them
+        self.band = part[3].reshape(S, n1, n1, d)
+        self.rhs = part[4].reshape(S, n1, d)
+        self.pend_c = part[5].reshape(S, R, d)
+        self.pend_k = part[6].reshape(S, R, pk, d)
+        self.work = part[7].reshape(wrows, d)
+        self._ist[8:8 + nw] = self.left
+        self._ist[8 + nw:8 + 2 * nw] = self.right
+        self.left = self._ist[8:8 + nw]
+        self.right = self._ist[8 + nw:8 + 2 * nw]
+        self.anchors = self._ist[8 + 2 * nw:]
+        self.anchors[:] = -1
+        self.prior = float(prior)
+        self._lags = {}
+        self._outs = {}
+
+    @staticmethod
+    def supports(windows):
+        """The kernel's windows: every row complete once its frame is pushed."""
+        return all(w.right >= 0 for w in windows)
+
+    def reset(self):
+        self.anchors[:] = -1
+
+    def lags(self, first, count):
+        """Cached int64 array of ``count`` lags from `first` down (oldest frame first)."""
+        key = (first, count)
+        lags = self._lags.get(key)
+        if lags is None:
+            lags = self._lags[key] = np.arange(first, first - count, -1, dtype=np.int64)
+            self._outs[key] = np.empty((count, self.band.shape[3]))
+        return lags, self._outs[key]
+
+    def _raise(self, bad, frame):
+        d = self.band.shape[3]
+        raise ConvergenceError(f"streaming MLPG: the normal equations are not positive "
+                               f"definite at frame {frame - self.span}, dimension "
+                               f"{bad % d} (a frame without static precision?)")
+
+    def push(self, t, p, b, init_slot, out_slot, lags, out):
+        """Frame t in (p, b: (n_windows * dim,) float64, contiguous); fills `out` (len(lags), dim)
+        for filter `out_slot` (-1: no output)."""
+        bad = self.kern.lag_step(t, p, b, self._fs, self._ist, init_slot, out_slot, lags, out,
+                                 self.prior)
+        if bad >= 0:
+            self._raise(bad, t)
+
+    def output(self, t, slot, lags, out):
+        """The values at `lags` of filter `slot` after push t (no push)."""
+        bad = self.kern.lag_emit(t, self._fs, self._ist, slot, lags, out)
+        if bad >= 0:
+            self._raise(bad, t)
+
+    def run(self, precisions, weighted, window, current, future):
+        """A whole stream from a reset: every output frame, shape (T, dim)."""
+        T = precisions.shape[0]
+        nw, d = self.hist_p.shape[1:]
+        p = np.ascontiguousarray(precisions, dtype=np.float64).reshape(T, nw, d)
+        b = np.ascontiguousarray(weighted, dtype=np.float64).reshape(T, nw, d)
+        out = np.empty((T, d))
+        self.reset()
+        bad = self.kern.lag_run(p, b, self.hist_p, self.hist_b, self.left, self.right,
+                                self.coef, self.band, self.rhs, self.anchors, self.pend_c,
+                                self.pend_k, bool(window), int(current), int(future),
+                                self.prior, self.work, out)
+        if bad >= 0:
+            per = self.band.shape[0] * self.band.shape[3]
+            self._raise(bad % per, bad // per)
+        return out
+
 
 class RecursiveMLPG(ReactiveEngine):
     """Recursive (Kalman-style) streaming MLPG, diagonal covariances.
@@ -382,9 +571,19 @@ class RecursiveMLPG(ReactiveEngine):
             a = n - 1 - right + left
             self._hc[r, a:a + coef.size] = coef
         self._steady_from = max([right - left for _, left, right, _ in self._dyn], default=0)
+        # the compiled information-form filter when numba is installed
+        # (same values to rounding; constant cost whatever F), else the
+        # covariance-form updates below
+        kern = _jit.kernels()
+        self._fast = None
+        if kern is not None and _LagFilters.supports(self.windows):
+            self._fast = _LagFilters(kern, self.windows, d, 1, self.future,
+                                     prior=1.0 / self.diffuse_variance)
         self.reset()
 
     def reset(self):
+        if self._fast is not None:
+            self._fast.reset()
         self._x[:] = 0.0
         self._cov[:] = 0.0
         self._m = 0            # frames in the state
@@ -484,18 +683,60 @@ class RecursiveMLPG(ReactiveEngine):
         self.emitted = upto
         return out
 
+    def _push_fast(self, b, p):
+        if b.shape != (self.vec_size,) or p.shape != (self.vec_size,):
+            raise GaitkitError(f"a frame has {self.vec_size} values, got shapes {b.shape} "
+                               f"and {p.shape}")
+        t = self.pushed
+        self.pushed = t + 1
+        init = 0 if t == 0 else -1
+        if t - self.future >= self.emitted:
+            lags, out = self._fast.lags(self.future, 1)
+            self._fast.push(t, p, b, init, 0, lags, out)
+            self.emitted += 1
+            return out.copy()
+        lags, out = self._fast.lags(0, 0)
+        self._fast.push(t, p, b, init, -1, lags, out)
+        return self._empty()
+
     def push(self, mean, precision) -> np.ndarray:
         mean = np.asarray(mean, dtype=np.float64)
         precision = np.asarray(precision, dtype=np.float64)
+        if self._fast is not None:
+            return self._push_fast(mean * precision, precision)
         return self._push(mean * precision, precision)
 
     def push_weighted(self, weighted_mean, precision) -> np.ndarray:
+        if self._fast is not None:
+            return self._push_fast(np.ascontiguousarray(weighted_mean, dtype=np.float64),
+                                   np.ascontiguousarray(precision, dtype=np.float64))
         return self._push(np.asarray(weighted_mean, dtype=np.float64),
                           np.asarray(precision, dtype=np.float64))
+
+    def run_weighted(self, weighted_means, precisions) -> np.ndarray:
+        """Every output of a whole stream (what pushing each frame and
+        flushing gives), in one compiled loop when numba is installed."""
+        if self._fast is None:
+            return super().run_weighted(weighted_means, precisions)
+        b = np.asarray(weighted_means, dtype=np.float64)
+        p = np.asarray(precisions, dtype=np.float64)
+        T = b.shape[0]
+        if b.shape != (T, self.vec_size) or p.shape != (T, self.vec_size):
+            raise GaitkitError(f"run_weighted takes (T, {self.vec_size}) weighted means and "
+                               f"precisions, got {b.shape} and {p.shape}")
+        out = self._fast.run(p, b, False, 1, self.future)
+        self.pushed = self.emitted = T
+        return out
 
     def flush(self) -> np.ndarray:
         if self.pushed <= self.emitted:
             return self._empty()
+        if self._fast is not None:
+            left = self.pushed - self.emitted
+            lags, out = self._fast.lags(left - 1, left)
+            self._fast.output(self.pushed - 1, 0, lags, out)
+            self.emitted = self.pushed
+            return out.copy()
         return self._emit(self.pushed)
 
 
