@@ -146,7 +146,7 @@ def _compile(numba):
                 low[j, j, k] = np.sqrt(v) if v > 0.0 else np.nan
             for k in range(d):
                 if not low[j, j, k] > 0.0:
-                    return s * d + k
+                    return (t - span + 2 + j) * (S * d) + s * d + k
             for i in range(j + 1, span):
                 for k in range(d):
                     u = m[i, j, k]
@@ -195,7 +195,8 @@ def _compile(numba):
         #   as x_f = c + k . x_frontier (ring by f % R).
         # out: rows for `lags` of filter out_slot (if >= 0).
         # work (span * span + span + 1 + ..., d) scratch.
-        # Returns -1, or slot * d + dim of a non-positive pivot.
+        # Returns -1, or (frame + 1) * S * d + slot * d + dim of a
+        # non-positive pivot.
         S, n1, _, d = band.shape
         span = n1 - 1
         nw, J = coef.shape
@@ -257,7 +258,7 @@ def _compile(numba):
             if t - span >= a:
                 for k in range(d):
                     if not m[0, 0, k] > 0.0:
-                        return s * d + k
+                        return (t - span + 1) * (S * d) + s * d + k
             for k in range(d):
                 inv = 1.0 / m[0, 0, k]
                 for j in range(n1):
@@ -296,7 +297,7 @@ def _compile(numba):
         # those of WindowMLPG (one per anchor, `current` frames out every
         # `current` pushes, `future` frames late) if true, else the one
         # filter of RecursiveMLPG anchored at frame 0 (current == 1).
-        # Returns -1 or an error code as lag_push (+ T * frame).
+        # Returns -1 or an error code as lag_push.
         T = P.shape[0]
         S = band.shape[0]
         emitted = 0
@@ -313,7 +314,7 @@ def _compile(numba):
                            anchors, init, pend_c, pend_k, out_slot, lags[:n_out],
                            out[emitted:emitted + n_out], prior, work)
             if bad >= 0:
-                return bad + (band.shape[0] * band.shape[3]) * t
+                return bad
             emitted += n_out
         left_over = T - emitted
         if left_over > 0:
@@ -323,7 +324,7 @@ def _compile(numba):
             bad = lag_output(T - 1, band, rhs, pend_c, pend_k, s, lags[:left_over],
                              out[emitted:], work)
             if bad >= 0:
-                return bad + (band.shape[0] * band.shape[3]) * (T - 1)
+                return bad
         return -1
 
     @jit

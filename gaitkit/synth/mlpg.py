@@ -175,12 +175,13 @@ def band_tail_solve(ab, rhs, kd, first) -> np.ndarray:
         last = slice(n - 1, d * n, n)
         return (y[last] / c[0, last])[None, :]
     if k == n:
-        return blas.dtbsv(kd, c, y, lower=1, trans=1, overwrite_x=1).reshape(d, n).T
+        # a copy: dtbsv works in place in `rhs`, which the caller reuses
+        return blas.dtbsv(kd, c, y, lower=1, trans=1, overwrite_x=1).reshape(d, n).T.copy()
     tail = np.ascontiguousarray(c.T.reshape(d, n, kd + 1)[:, first:, :])
     x = blas.dtbsv(kd, tail.reshape(d * k, kd + 1).T,
                    np.ascontiguousarray(y.reshape(d, n)[:, first:]).reshape(d * k),
                    lower=1, trans=1, overwrite_x=1)
-    return x.reshape(d, k).T
+    return x.reshape(d, k).T.copy()         # a copy: x may be a view of `rhs`
 
 
 # Band work buffers of the LAPACK fallback stay below this many values

@@ -479,11 +479,12 @@ class _LagFilters:
             self._outs[key] = np.empty((count, self.band.shape[3]))
         return lags, self._outs[key]
 
-    def _raise(self, bad, frame):
+    def _raise(self, bad):
         d = self.band.shape[3]
+        frame = bad // (self.slots * d) - 1
         raise ConvergenceError(f"streaming MLPG: the normal equations are not positive "
-                               f"definite at frame {frame - self.span}, dimension "
-                               f"{bad % d} (a frame without static precision?)")
+                               f"definite at frame {frame}, dimension {bad % d} "
+                               f"(a frame without static precision?)")
 
     def push(self, t, p, b, init_slot, out_slot, lags, out):
         """Frame t in (p, b: (n_windows * dim,) float64, contiguous); fills `out` (len(lags), dim)
@@ -491,13 +492,13 @@ class _LagFilters:
         bad = self.kern.lag_step(t, p, b, self._fs, self._ist, init_slot, out_slot, lags, out,
                                  self.prior)
         if bad >= 0:
-            self._raise(bad, t)
+            self._raise(bad)
 
     def output(self, t, slot, lags, out):
         """The values at `lags` of filter `slot` after push t (no push)."""
         bad = self.kern.lag_emit(t, self._fs, self._ist, slot, lags, out)
         if bad >= 0:
-            self._raise(bad, t)
+            self._raise(bad)
 
     def run(self, precisions, weighted, window, current, future):
         """A whole stream from a reset: every output frame, shape (T, dim)."""
@@ -512,8 +513,7 @@ class _LagFilters:
                                 self.pend_k, bool(window), int(current), int(future),
                                 self.prior, self.work, out)
         if bad >= 0:
-            per = self.band.shape[0] * self.band.shape[3]
-            self._raise(bad % per, bad // per)
+            self._raise(bad)
         return out
 
 

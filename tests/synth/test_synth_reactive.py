@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import ConvergenceError, GaitkitError
+from gaitkit.synth import _jit
 from gaitkit.synth.mlpg import mlpg
 from gaitkit.synth.queue import StateQueue
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
@@ -273,3 +274,120 @@ def test_window_engine_tail_solve_equals_full_solve():
             for first in sorted({0, n // 2, n - 1}):
                 np.testing.assert_allclose(system._solve_diag_tail(b, p, first), full[first:],
                                            rtol=1e-12, atol=1e-14)
+
+
+# ------------------------------------------- compiled information-form filters
+
+_FILTER_WINDOWS = [hts_windows(), regression_windows(2, 2), regression_windows(1, 1, order=1),
+                   [(0, 0, [1.0]), (0, 2, [1.0, -1.0, 0.5])]]
+needs_numba = pytest.mark.skipif(_jit.kernels() is None, reason="numba not installed")
+
+
+def _numpy_engine(engine):
+    """The same engine on its numpy path (what runs without numba)."""
+    engine._fast = None
+    engine.reset()
+    return engine
+
+
+@needs_numba
+@settings(max_examples=50, deadline=None)
+@given(st.integers(1, 45), st.integers(1, 4), st.sampled_from(range(len(_FILTER_WINDOWS))),
+       st.integers(0, 25), st.integers(1, 3), st.integers(0, 4), st.integers(0, 2**31 - 1))
+def test_compiled_window_engine_equals_numpy_engine(T, D, w, P, C, F, seed):
+    wins = _FILTER_WINDOWS[w]
+    nw = len(wins)
+    rng = np.random.default_rng(seed)
+    mu = rng.normal(size=(T, nw * D))
+    prec = rng.uniform(0.1, 10.0, size=mu.shape)
+    fast = WindowMLPG(wins, D, P, C, F)
+    assert fast._fast is not None
+    ref = _numpy_engine(WindowMLPG(wins, D, P, C, F)).run(mu, prec)
+    np.testing.assert_allclose(fast.run(mu, prec), ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast.run_weighted(mu * prec, prec), ref, rtol=0, atol=1e-10)
+
+
+@needs_numba
+@settings(max_examples=50, deadline=None)
+@given(st.integers(1, 45), st.integers(1, 4), st.sampled_from([0, 1, 2]), st.integers(0, 35),
+       st.integers(0, 2**31 - 1))
+def test_compiled_recursive_engine_equals_numpy_engine(T, D, w, F, seed):
+    wins = _FILTER_WINDOWS[w]
+    nw = len(wins)
+    rng = np.random.default_rng(seed)
+    mu = rng.normal(size=(T, nw * D))
+    prec = rng.uniform(0.1, 10.0, size=mu.shape)
+    fast = RecursiveMLPG(wins, D, future=F)
+    assert fast._fast is not None
+    ref = _numpy_engine(RecursiveMLPG(wins, D, future=F)).run(mu, prec)
+    np.testing.assert_allclose(fast.run(mu, prec), ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast.run_weighted(mu * prec, prec), ref, rtol=0, atol=1e-10)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(20, 60), st.integers(1, 3), st.integers(0, 2**31 - 1))
+def test_recursive_engine_approaches_batch_as_the_lag_grows(T, D, seed):
+    # The fixed-lag estimate's error against batch MLPG shrinks with the
+    # lag (geometrically: a decade every few frames here) and is rounding
+    # once the lag covers the take.
+    rng = np.random.default_rng(seed)
+    mu = rng.normal(size=(T, 3 * D))
+    prec = rng.uniform(0.1, 10.0, size=mu.shape)
+    batch = mlpg(mu, prec)
+    errors = [np.abs(RecursiveMLPG(hts_windows(), D, future=F).run(mu, prec) - batch).max()
+              for F in (0, 4, 8, 16)]
+    assert errors[3] <= errors[0]
+    assert errors[3] < 1e-3 * max(errors[0], 1e-9) + 1e-12
+    np.testing.assert_allclose(RecursiveMLPG(hts_windows(), D, future=T).run(mu, prec), batch,
+                               rtol=0, atol=1e-10)
+
+
+@needs_numba
+def test_compiled_engines_name_a_frame_without_static_precision():
+    rng = np.random.default_rng(SEED + 40)
+    D = 2
+    mu = rng.normal(size=(30, 3 * D))
+    prec = rng.uniform(0.5, 2.0, size=mu.shape)
+    prec[10:13, 1::D] = 0.0                        # no row at all for dimension 1 of frame 11
+    prec[11, 1] = 0.0
+    with pytest.raises(ConvergenceError, match="frame 11, dimension 1"):
+        WindowMLPG(hts_windows(), D, 20, 1, 2).run(mu, prec)
+    # the recursive engine gives such a frame a diffuse prior instead
+    assert np.all(np.isfinite(RecursiveMLPG(hts_windows(), D, future=2).run(mu, prec)))
+
+
+def _window_definition(wins, mu, prec, P, C, F):
+    """WindowMLPG by its definition: batch MLPG of each window it solves."""
+    T = mu.shape[0]
+    cap = P + C + F
+    out = np.empty((T, mu.shape[1] // len(wins)))
+    emitted = 0
+    for pushed in range(1, T + 1):
+        if pushed - emitted >= C + F:
+            s = pushed - min(pushed, cap)
+            c = mlpg(mu[s:pushed], prec[s:pushed], wins)
+            out[emitted:emitted + C] = c[emitted - s:emitted - s + C]
+            emitted += C
+    if T > emitted:
+        s = T - min(T, cap)
+        out[emitted:] = mlpg(mu[s:], prec[s:], wins)[emitted - s:]
+    return out
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
+@pytest.mark.parametrize("P,C,F", [(0, 1, 1), (0, 2, 0), (1, 1, 1), (1, 2, 3), (3, 1, 2), (5, 3, 2)])
+def test_window_engine_outputs_stay_valid_after_later_pushes(P, C, F, compiled):
+    # Regression: the numpy path returned frames that were views of its
+    # work buffer when it output a window's first frame, so a later solve
+    # changed frames already returned.
+    if compiled and _jit.kernels() is None:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(SEED + 50)
+    mu = rng.normal(size=(9, 6))
+    prec = rng.uniform(0.1, 10.0, size=mu.shape)
+    engine = WindowMLPG(hts_windows(), 2, P, C, F)
+    if not compiled:
+        _numpy_engine(engine)
+    np.testing.assert_allclose(engine.run(mu, prec),
+                               _window_definition(hts_windows(), mu, prec, P, C, F),
+                               rtol=0, atol=1e-10)
