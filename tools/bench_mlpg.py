@@ -55,7 +55,10 @@ METHODS = {
     "recursive-F0": ("gaitkit recursive engine, F=0", "stream"),
     "window-P20": ("gaitkit window engine, P=20 C=1 F=0", "stream"),
     "recursive-F30": (f"gaitkit recursive engine, F={STREAM_LAG} (SPTK's lag)", "stream"),
+    "recursive-F31": (f"gaitkit recursive engine, F={STREAM_LAG + 1} (SPTK's -s {STREAM_LAG} "
+                      f"delay)", "stream"),
     "recursive-F30-numpy": (f"gaitkit recursive engine, F={STREAM_LAG}, numpy path", "stream"),
+    "window-P20-numpy": ("gaitkit window engine, P=20 C=1 F=0, numpy path", "stream"),
     "sptk-stream": (f"SPTK `mlpg -s {STREAM_LAG}` (recursive)", "stream"),
 }
 
@@ -124,6 +127,8 @@ def _sptk_run(means, variances, recursive, tmp):
 
 def worker(method, n_frames, repeat, out_path):
     """One method in this (fresh) process; prints a JSON line."""
+    if method == "gaitkit-lapack" or method.endswith("-numpy"):
+        os.environ["GAITKIT_NUMBA"] = "0"               # before gaitkit is imported
     means, variances = make_data(n_frames)
     result = {"method": method, "frames": n_frames}
     if method in ("sptk", "sptk-stream"):
@@ -133,8 +138,6 @@ def worker(method, n_frames, repeat, out_path):
         np.save(out_path, out)
         print(json.dumps(result))
         return
-    if method == "gaitkit-lapack":
-        os.environ["GAITKIT_NUMBA"] = "0"
     windows = [(left, right, np.array(c)) for left, right, c in WINDOWS]
     if method == "nnmnkwii":
         from nnmnkwii import paramgen
@@ -160,13 +163,11 @@ def worker(method, n_frames, repeat, out_path):
             def call():
                 return mlpg(means, full, windows)
         else:
-            if method == "recursive-F30-numpy":
-                os.environ["GAITKIT_NUMBA"] = "0"
             if method.startswith("window"):
                 engine = WindowMLPG(windows, DIM, 20, 1, 0)
             else:
-                engine = RecursiveMLPG(windows, DIM, future=0 if method.endswith("F0")
-                                       else STREAM_LAG)
+                lag = int(method.split("-")[1][1:])
+                engine = RecursiveMLPG(windows, DIM, future=lag)
 
             def call():
                 # frame by frame, as a live stream pushes them
@@ -272,6 +273,7 @@ def main(argv=None) -> int:
                       f"{'' if diff is None else f'{diff:.1e}'} |")
             for ours, theirs in (("gaitkit", "nnmnkwii"), ("gaitkit", "sptk"),
                                  ("recursive-F30", "sptk-stream"),
+                                 ("recursive-F31", "sptk-stream"),
                                  ("window-P20", "sptk-stream")):
                 if ours in times and theirs in times:
                     c = times[theirs][0] / times[ours][0]

@@ -235,7 +235,8 @@ def _recipe_options(config):
 @_config_option
 @_reconstruct_options
 @click.option("--stats", "stats_path", type=click.Path(dir_okay=False),
-              help="Write per-frame timing percentiles and options as JSON.")
+              help="Write the timing (streamed per-frame latency percentiles, whole-file "
+                   "replay throughput) and options as JSON.")
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False),
               help="Write the decoded steps as an HTK label file.")
 def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, future,
@@ -250,8 +251,8 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
     stats = reconstruct_file(model_dir, input_bvh, output_bvh, stats_path=stats_path,
                              labels_path=labels_path, **options)
     t = stats["timing"]
-    _echo(f"gaitkit reconstruct: {t['frames']} frames -> {output_bvh}; per frame median "
-          f"{t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; replay "
+    _echo(f"gaitkit reconstruct: {t['frames']} frames -> {output_bvh}; streamed per frame "
+          f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; whole-file replay "
           f"{t['replay_fps']:.0f} frames/s ({t['realtime_factor']:.0f}x realtime); "
           f"delay {stats['delay_frames']} frame(s)")
 

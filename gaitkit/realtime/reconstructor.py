@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from gaitkit.blas import limit_threads
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
@@ -39,7 +41,7 @@ from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
 
-__all__ = ["Reconstructor", "OutputFrame", "Calibration", "load_model_dir", "corpus_windows",
+__all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir", "corpus_windows",
            "ENGINES", "CALIBRATIONS", "ASSIGNMENTS"]
 
 ENGINES = ("window", "recursive")
@@ -69,6 +71,50 @@ class OutputFrame:
     label: str
     state: int
     score: float
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayResult:
+    """What a file replay produced (:meth:`Reconstructor.replay`).
+
+    Attributes
+    ----------
+    outputs : ndarray, shape (T, n_output_static)
+        Output statics per input frame.
+    labels : list of str, length T
+        The decoded model (step) of each frame.
+    states : ndarray of int, shape (T,)
+        The decoded HTK state numbers.
+    wall_seconds : float
+        Time of the whole replay.
+    push_seconds : ndarray, shape (T + 1,), or None
+        A streamed, timed replay: the time of each :meth:`Reconstructor.push`
+        and, last, of the flush.  None for a take-at-a-time replay.
+    """
+    outputs: np.ndarray
+    labels: list
+    states: np.ndarray
+    wall_seconds: float
+    push_seconds: np.ndarray | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.outputs.shape[0])
+
+    def stats(self, frame_rate) -> dict:
+        """Throughput (``replay_fps``, ``realtime_factor`` at `frame_rate`,
+        frames per second) and, for a timed stream, the per-push latency
+        percentiles (``median_us``, ``p90_us``, ``p99_us``, ``max_us``,
+        ``mean_us``, microseconds)."""
+        n = self.n_frames
+        fps = n / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+        out = {"frames": n, "replay_fps": fps, "realtime_factor": fps / float(frame_rate)}
+        if self.push_seconds is not None and n:
+            us = np.asarray(self.push_seconds[:n], dtype=np.float64) * 1e6
+            out.update(median_us=float(np.median(us)), p90_us=float(np.percentile(us, 90)),
+                       p99_us=float(np.percentile(us, 99)), max_us=float(us.max()),
+                       mean_us=float(us.mean()))
+        return out
 
 
 class Calibration:
@@ -499,28 +545,7 @@ class Reconstructor:
         frames += self._emit(self.engine.flush())
         return frames
 
-    def replay(self, inputs) -> tuple:
-        """File replay computed a take at a time: the frames :meth:`run` gives.
-
-        The decoder scores every frame in one batched call (and, with the
-        ``"viterbi"`` strategy, decides them by the bare partial-Viterbi
-        recursion, :meth:`OnlineDecoder.viterbi_states`); the mapping maps the
-        decided states' models in one call; the MLPG over the state queue is
-        the engine's :meth:`run_weighted` (short windows solved together,
-        longer ones pushed frame by frame).  The decisions and frames are the
-        streaming ones.  (The soft assignment needs each frame's posteriors
-        as they come: it replays through :meth:`run`.)
-
-        Parameters
-        ----------
-        inputs : ndarray, shape (T, input_dim)
-
-        Returns
-        -------
-        outputs : ndarray, shape (T, output_dim)
-        labels : list of str, length T
-        states : ndarray of int, shape (T,)
-        """
+    def _check_take(self, inputs):
         x = np.asarray(inputs, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.input_dim:
             raise GaitkitError(f"replay takes frames of shape (T, {self.input_dim}), "
@@ -528,10 +553,86 @@ class Reconstructor:
         bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
         if bad.size:
             raise GaitkitError(f"frame {bad[0]}: input has NaN or infinite values")
-        if self._soft or x.shape[0] == 0:
-            outputs, frames = self.run(x)
-            return outputs, [f.label for f in frames], np.array([f.state for f in frames],
-                                                                 dtype=np.intp)
+        return x
+
+    def _stream(self, x, timed=False, frames=None):
+        """Push every frame of `x` and flush (from a reset): the streamed replay.
+
+        Returns ``(outputs, labels, states, push_seconds)``; `frames`, a
+        list, also collects the :class:`OutputFrame` objects.
+        """
+        self.reset()
+        n = x.shape[0]
+        out = np.zeros((n, self.output_dim))
+        labels = [""] * n
+        states = np.zeros(n, dtype=np.intp)
+        times = np.empty(n + 1) if timed else None
+        clock = time.perf_counter
+        ready = []
+        for t in range(n):
+            if timed:
+                t0 = clock()
+                ready = self.push(x[t])
+                times[t] = clock() - t0
+            else:
+                ready = self.push(x[t])
+            for f in ready:
+                out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
+            if frames is not None:
+                frames += ready
+        t0 = clock()
+        ready = self.flush()
+        if timed:
+            times[n] = clock() - t0
+        for f in ready:
+            out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
+        if frames is not None:
+            frames += ready
+        if self.frames_out != n:
+            raise GaitkitError(f"the reconstructor returned {self.frames_out} frames for "
+                               f"{n} input frames")
+        return out, labels, states, times
+
+    def replay(self, inputs, *, stream=False, timed=False) -> ReplayResult:
+        """File replay: the frames that streaming the take gives.
+
+        By default the take is computed a take at a time: the decoder
+        scores every frame in one batched call (and, with the
+        ``"viterbi"`` strategy, decides them by the bare partial-Viterbi
+        recursion, :meth:`OnlineDecoder.viterbi_states`); the mapping maps
+        the decided states' models in one product per state; the MLPG is
+        the engine's :meth:`run_weighted` (one compiled loop with numba).
+        The decisions and frames are the streaming ones.  With `stream`
+        (or `timed`, or the soft assignment, which needs each frame's
+        posteriors as they come) every frame is pushed as a live stream
+        would, and `timed` records the time of each push.
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (T, input_dim)
+        stream : bool
+        timed : bool
+            Stream and time every push (``ReplayResult.push_seconds``).
+
+        Returns
+        -------
+        ReplayResult
+        """
+        x = self._check_take(inputs)
+        # BLAS at gaitkit's thread count (1 unless --threads/GAITKIT_THREADS
+        # say otherwise) for the whole take: entering the limit costs far
+        # more than a frame, so a live stream's pushes rely on the process
+        # limit the CLI and server set at start-up instead
+        # (tools/bench_reconstructor.py --gc-freeze measures both)
+        with limit_threads():
+            wall = time.perf_counter()
+            if stream or timed or self._soft or x.shape[0] == 0:
+                outputs, labels, states, times = self._stream(x, timed=timed)
+                return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
+            outputs, labels, states = self._replay_batched(x)
+            return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
+
+    def _replay_batched(self, x):
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
@@ -554,9 +655,11 @@ class Reconstructor:
         s = self._net_to_map[net_states]
         wm = m.weighted_offsets[s]
         if self.options["mapping"] and m.nx:
-            for u in np.unique(s):                 # one product per state used
-                rows = s == u
-                wm[rows] += obs[rows] @ m.weighted_regressions[u].T
+            # one product per state used: the frames sorted by state
+            order = np.argsort(s, kind="stable")
+            bounds = np.flatnonzero(np.diff(s[order])) + 1
+            for rows in np.split(order, bounds):
+                wm[rows] += obs[rows] @ m.weighted_regressions[s[rows[0]]].T
         outputs = self.engine.run_weighted(wm, m.precisions[s])
         self.frames_in = self.frames_out = n
         self._flushed = True
@@ -564,7 +667,8 @@ class Reconstructor:
                 self._net_state_num[net_states])
 
     def run(self, inputs) -> tuple:
-        """Reconstruct a whole take as if streamed (file replay).
+        """The streamed replay with every :class:`OutputFrame` (scores
+        included): what :meth:`replay` with ``stream=True`` computes.
 
         Parameters
         ----------
@@ -575,13 +679,6 @@ class Reconstructor:
         outputs : ndarray, shape (T, output_dim)
         frames : list of OutputFrame
         """
-        self.reset()
         frames = []
-        for x in np.asarray(inputs, dtype=np.float64):
-            frames += self.push(x)
-        frames += self.flush()
-        if len(frames) != len(inputs):
-            raise GaitkitError(f"the reconstructor returned {len(frames)} frames for "
-                               f"{len(inputs)} input frames")
-        return np.stack([f.values for f in frames]) if frames else \
-            np.zeros((0, self.output_dim)), frames
+        outputs = self._stream(np.asarray(inputs, dtype=np.float64), frames=frames)[0]
+        return outputs, frames

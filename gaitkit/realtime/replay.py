@@ -40,7 +40,7 @@ from gaitkit.realtime.osc import (OSCFormatError, decode_packet, encode_message,
 
 __all__ = [
     "Take",
-    "ReplayResult",
+    "LatencyReport",
     "load_take",
     "bvh_input_frames",
     "query_status",
@@ -314,8 +314,10 @@ def _stats_ms(seconds: np.ndarray) -> dict:
 
 
 @dataclass(eq=False)
-class ReplayResult:
-    """What one stream sent and got back.
+class LatencyReport:
+    """What one stream sent to a ``gaitkit serve`` and got back, with the
+    latencies (not a file replay's frames: that is
+    :class:`gaitkit.realtime.reconstructor.ReplayResult`).
 
     Attributes
     ----------
@@ -419,7 +421,7 @@ class _Client:
         self.answered = 0  # outputs and errors: each frame sent gets one or the other
         self.flush_sent = False
         self.last_progress = 0.0
-        self.result = ReplayResult(name, frame_rate, fast, np.full(n, np.nan), np.full(n, np.nan))
+        self.result = LatencyReport(name, frame_rate, fast, np.full(n, np.nan), np.full(n, np.nan))
         self.record = record
         self.result.states = np.full(n, -1, dtype=np.int64)
         self.result.labels = [None] * n
@@ -533,7 +535,7 @@ def replay_streams(takes, to, *, fast: bool = False, window: int = 8, stream_ids
 
     Returns
     -------
-    list of ReplayResult
+    list of LatencyReport
     """
     takes = list(takes)
     if not takes:
@@ -629,7 +631,7 @@ def _run(clients, selector, to, fast, window, timeout) -> None:
 
 
 def replay(take: Take, to, *, fast: bool = False, window: int = 8, stream_id=None,
-           listen=("127.0.0.1", 0), timeout: float = 2.0, record: bool = True) -> ReplayResult:
+           listen=("127.0.0.1", 0), timeout: float = 2.0, record: bool = True) -> LatencyReport:
     """Stream one take to a server; see :func:`replay_streams`."""
     return replay_streams([take], to, fast=fast, window=window, stream_ids=[stream_id],
                           listen=[listen], timeout=timeout, record=record)[0]
@@ -637,7 +639,7 @@ def replay(take: Take, to, *, fast: bool = False, window: int = 8, stream_id=Non
 
 def replay_file(path, to, *, listen=("127.0.0.1", 0), fast: bool = False, window: int = 8,
                 stream_id=None, columns=None, manifest=None,
-                timeout: float = 2.0) -> ReplayResult:
+                timeout: float = 2.0) -> LatencyReport:
     """Ask the server for its input dimensions, read the take, stream it.
 
     Parameters
@@ -659,7 +661,7 @@ def replay_file(path, to, *, listen=("127.0.0.1", 0), fast: bool = False, window
 
     Returns
     -------
-    ReplayResult
+    LatencyReport
     """
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -688,7 +690,7 @@ def replay_file(path, to, *, listen=("127.0.0.1", 0), fast: bool = False, window
                   listen=bound if listen[1] else listen, timeout=timeout)
 
 
-def write_outputs(path, result: ReplayResult) -> None:
+def write_outputs(path, result: LatencyReport) -> None:
     """The received output frames as text lines ``index label state v1 ... vK``."""
     from gaitkit.fileio import atomic_write
 

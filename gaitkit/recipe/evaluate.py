@@ -37,7 +37,6 @@ from gaitkit.mocap import features as F
 from gaitkit.mocap.skeleton import forward_kinematics
 from gaitkit.recipe.baselines import GaussianMixtureRegression, RidgeRegression, stack_context
 from gaitkit.recipe.metrics import geodesic_angle, jerk_ratio, position_error
-from gaitkit.recipe.reconstruct import replay_features
 from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
 
 __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "TakeScorer", "reconstructor_row",
@@ -168,7 +167,7 @@ def reconstructor_row(name, reconstructor, takes, scorer) -> dict:
     in_static = reconstructor.in_static
     per_take, pred, times, wall, frames = [], [], [], 0.0, 0
     for _, _, s in takes:
-        res = replay_features(reconstructor, s[:, in_static])
+        res = reconstructor.replay(s[:, in_static], timed=True)
         per_take.append(scorer.score(s, res.outputs))
         pred.append(scorer.classify(res.outputs))
         times.append(res.push_seconds[:-1])

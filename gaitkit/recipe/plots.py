@@ -750,7 +750,6 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     from gaitkit.recipe.baselines import RidgeRegression
     from gaitkit.recipe.evaluate import load_takes
     from gaitkit.recipe.metrics import geodesic_angle
-    from gaitkit.recipe.reconstruct import replay_features
 
     _figure(1, 1)            # fail early, before any work, without matplotlib
     options = dict(options or {})
@@ -771,13 +770,13 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     in_static, out_static = rec.in_static, rec.out_static
     x = statics[:, in_static]
     y_real = statics[:, out_static]
-    result = replay_features(rec, x)
+    result = rec.replay(x)
     mode = "mapping" if rec.options["mapping"] else "no mapping (state means)"
     conds, preds = [mode], [result.outputs]
     if rec.options["mapping"]:
         plain = Reconstructor.from_model_dir(model_dir, **dict(options, mapping=False))
         conds.append("no mapping (state means)")
-        preds.append(replay_features(plain, x).outputs)
+        preds.append(plain.replay(x).outputs)
     train = load_takes(os.fspath(corpus_dir), manifest, "train")
     ridge = None
     if train:

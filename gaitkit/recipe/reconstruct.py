@@ -1,15 +1,17 @@
-"""Recipe step "reconstruct": a BVH take's upper body streamed frame by frame
-through the realtime reconstructor, written back as a full-body BVH.
+"""Recipe step "reconstruct": a BVH take's upper body through the realtime
+reconstructor, written back as a full-body BVH.
 
 The output has the input's skeleton and frame count: every joint keeps the
 input's rotation and the root its translation, except the synthesised
-(output-mask) joints, whose rotations are the reconstructor's.
+(output-mask) joints, whose rotations are the reconstructor's.  The frames
+are those of a live stream; they are computed a take at a time
+(:meth:`Reconstructor.replay`), and the statistics also time a streamed
+replay push by push (the latency a live input would see).
 """
 from __future__ import annotations
 
 import json
 import os
-import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -19,76 +21,9 @@ from gaitkit.fileio import atomic_write
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
 from gaitkit.mocap.skeleton import Pose
-from gaitkit.realtime.reconstructor import Reconstructor
+from gaitkit.realtime.reconstructor import Reconstructor, ReplayResult
 
-__all__ = ["ReplayResult", "replay_features", "reconstruct_motion", "reconstruct_file",
-           "timing_summary"]
-
-
-def timing_summary(seconds) -> dict:
-    """Per-frame timing percentiles in microseconds."""
-    us = np.asarray(seconds, dtype=np.float64) * 1e6
-    if us.size == 0:
-        return {"frames": 0}
-    return {"frames": int(us.size), "median_us": float(np.median(us)),
-            "p90_us": float(np.percentile(us, 90)), "p99_us": float(np.percentile(us, 99)),
-            "max_us": float(us.max()), "mean_us": float(us.mean())}
-
-
-class ReplayResult:
-    """What a file replay produced.
-
-    Attributes
-    ----------
-    outputs : ndarray, shape (T, n_output)
-        Output statics per input frame.
-    labels : list of str
-    states : ndarray of int, shape (T,)
-    push_seconds : ndarray, shape (T + 1,)
-        Time of each :meth:`Reconstructor.push` (and the final flush).
-    wall_seconds : float
-    """
-
-    def __init__(self, outputs, labels, states, push_seconds, wall_seconds):
-        self.outputs = outputs
-        self.labels = labels
-        self.states = states
-        self.push_seconds = push_seconds
-        self.wall_seconds = wall_seconds
-
-    def stats(self, frame_rate) -> dict:
-        n = self.outputs.shape[0]
-        timing = timing_summary(self.push_seconds[:n])
-        timing["replay_fps"] = n / self.wall_seconds if self.wall_seconds > 0 else float("inf")
-        timing["realtime_factor"] = timing["replay_fps"] / frame_rate
-        return timing
-
-
-def replay_features(reconstructor: Reconstructor, inputs) -> ReplayResult:
-    """Stream input statics (T, n_input) through the reconstructor, timing each push."""
-    inputs = np.asarray(inputs, dtype=np.float64)
-    reconstructor.reset()
-    n = inputs.shape[0]
-    out = np.zeros((n, reconstructor.output_dim))
-    labels = [""] * n
-    states = np.zeros(n, dtype=np.intp)
-    times = np.empty(n + 1)
-    clock = time.perf_counter
-    wall = clock()
-    for t in range(n):
-        t0 = clock()
-        frames = reconstructor.push(inputs[t])
-        times[t] = clock() - t0
-        for f in frames:
-            out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
-    t0 = clock()
-    for f in reconstructor.flush():
-        out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
-    times[n] = clock() - t0
-    wall = clock() - wall
-    if reconstructor.frames_out != n:
-        raise GaitkitError(f"the reconstructor gave {reconstructor.frames_out} frames for {n}")
-    return ReplayResult(out, labels, states, times, wall)
+__all__ = ["reconstruct_motion", "reconstruct_file", "replay_timing"]
 
 
 def _spec_of(manifest):
@@ -98,7 +33,7 @@ def _spec_of(manifest):
         raise UsageError(f"the model's manifest has no usable feature description ({exc})") from None
 
 
-def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
+def reconstruct_motion(reconstructor: Reconstructor, motion: Motion, *, timed=False):
     """Reconstruct the output joints of `motion` from its input joints.
 
     A take at another frame rate than the model's is resampled to the
@@ -106,6 +41,14 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
     brought back to the take's frame times (slerp, the last one held past
     the end), so the result keeps the take's frame rate and frame count
     and every other joint's channels exactly.
+
+    Parameters
+    ----------
+    reconstructor : Reconstructor
+    motion : Motion
+    timed : bool
+        Stream the take push by push and time every push (the frames are
+        the same; see :meth:`Reconstructor.replay`).
 
     Returns
     -------
@@ -124,7 +67,7 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
     if abs(motion.fps - reconstructor.frame_rate) > 1e-3 * reconstructor.frame_rate:
         motion = F.resample(motion, reconstructor.frame_rate)
     feats = F.extract_features(motion, spec)
-    result = replay_features(reconstructor, feats[:, reconstructor.in_static])
+    result = reconstructor.replay(feats[:, reconstructor.in_static], timed=timed)
     pose = source.pose()
     rot = pose.rotations.copy()
     sk = source.skeleton
@@ -150,6 +93,32 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
     return out, result
 
 
+def _model_inputs(rec, motion):
+    """The take's input statics at the model's frame rate."""
+    if abs(motion.fps - rec.frame_rate) > 1e-3 * rec.frame_rate:
+        motion = F.resample(motion, rec.frame_rate)
+    return F.extract_features(motion, _spec_of(rec.manifest))[:, rec.in_static]
+
+
+def replay_timing(rec: Reconstructor, whole: ReplayResult, streamed: ReplayResult) -> dict:
+    """The figures ``gaitkit reconstruct`` reports for one take.
+
+    ``replay_fps`` and ``realtime_factor``: the whole-file replay (`whole`,
+    the take computed a take at a time).  ``median_us``, ``p90_us``,
+    ``p99_us``, ``max_us``, ``mean_us`` and ``stream_fps``: the same take
+    streamed push by push (`streamed`, a timed :meth:`Reconstructor.replay`),
+    the latency a live input sees.  The two replays give the same frames
+    (checked here, to rounding).
+    """
+    if not np.allclose(streamed.outputs, whole.outputs, rtol=0, atol=1e-9):
+        raise GaitkitError("the streamed and whole-file replays differ (max "
+                           f"{np.max(np.abs(streamed.outputs - whole.outputs)):.3g})")
+    timing = streamed.stats(rec.frame_rate)
+    timing["stream_fps"] = timing.pop("replay_fps")
+    timing.update(whole.stats(rec.frame_rate))
+    return timing
+
+
 def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
                      labels_path=None, **options) -> dict:
     """``gaitkit reconstruct``: BVH in, full-body BVH out.
@@ -160,7 +129,7 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
         A ``gaitkit train`` folder.
     input_bvh, output_bvh : str or os.PathLike
     stats_path : str or os.PathLike, optional
-        Write the per-frame timing percentiles (and options) as JSON.
+        Write the timing (see :func:`replay_timing`) and options as JSON.
     labels_path : str or os.PathLike, optional
         Write the decoded steps as an HTK label file.
     **options
@@ -169,7 +138,8 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
     Returns
     -------
     dict
-        Timing statistics and the options used.
+        Timing statistics (``timing``, see :func:`replay_timing`) and the
+        options used.
     """
     rec = Reconstructor.from_model_dir(model_dir, **options)
     motion = read_bvh(input_bvh)
@@ -177,7 +147,8 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
     write_bvh(output_bvh, out)
     stats = {"input": os.fspath(input_bvh), "output": os.fspath(output_bvh),
              "options": rec.options, "delay_frames": rec.delay,
-             "timing": result.stats(rec.frame_rate)}
+             "timing": replay_timing(rec, result, rec.replay(_model_inputs(rec, motion),
+                                                             timed=True))}
     if labels_path is not None:
         from gaitkit.htk.label import Label, Transcription, write_lab
         samp = int(rec.manifest["samp_period"])

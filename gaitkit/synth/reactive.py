@@ -200,7 +200,7 @@ class WindowMLPG(ReactiveEngine):
         self._fast = None
         self._n = 0
         if kern is not None and _LagFilters.supports(self.windows):
-            self._fast = _LagFilters(kern, self.windows, self.dim, self.queue.capacity,
+            self._fast = _LagFilters(self.windows, self.dim, self.queue.capacity,
                                      self.current + self.future - 1)
         else:
             self._system(self.queue.capacity)
@@ -403,7 +403,6 @@ class _LagFilters:
 
     Parameters
     ----------
-    kern : namespace from :func:`gaitkit.synth._jit.kernels`
     windows : list of Window
     dim : int
     slots : int
@@ -415,8 +414,9 @@ class _LagFilters:
         then such a frame is an error).
     """
 
-    def __init__(self, kern, windows, dim, slots, max_lag, prior=0.0):
-        self.kern = kern
+    def __init__(self, windows, dim, slots, max_lag, prior=0.0):
+        # the kernels are looked up per call, not kept: an engine must stay
+        # copyable (the server deep-copies a configured reconstructor)
         nw = len(windows)
         lo = min(w.left for w in windows)
         hi = max(w.right for w in windows)
@@ -489,14 +489,14 @@ class _LagFilters:
     def push(self, t, p, b, init_slot, out_slot, lags, out):
         """Frame t in (p, b: (n_windows * dim,) float64, contiguous); fills `out` (len(lags), dim)
         for filter `out_slot` (-1: no output)."""
-        bad = self.kern.lag_step(t, p, b, self._fs, self._ist, init_slot, out_slot, lags, out,
+        bad = _jit.kernels().lag_step(t, p, b, self._fs, self._ist, init_slot, out_slot, lags, out,
                                  self.prior)
         if bad >= 0:
             self._raise(bad)
 
     def output(self, t, slot, lags, out):
         """The values at `lags` of filter `slot` after push t (no push)."""
-        bad = self.kern.lag_emit(t, self._fs, self._ist, slot, lags, out)
+        bad = _jit.kernels().lag_emit(t, self._fs, self._ist, slot, lags, out)
         if bad >= 0:
             self._raise(bad)
 
@@ -508,7 +508,7 @@ class _LagFilters:
         b = np.ascontiguousarray(weighted, dtype=np.float64).reshape(T, nw, d)
         out = np.empty((T, d))
         self.reset()
-        bad = self.kern.lag_run(p, b, self.hist_p, self.hist_b, self.left, self.right,
+        bad = _jit.kernels().lag_run(p, b, self.hist_p, self.hist_b, self.left, self.right,
                                 self.coef, self.band, self.rhs, self.anchors, self.pend_c,
                                 self.pend_k, bool(window), int(current), int(future),
                                 self.prior, self.work, out)
@@ -577,7 +577,7 @@ class RecursiveMLPG(ReactiveEngine):
         kern = _jit.kernels()
         self._fast = None
         if kern is not None and _LagFilters.supports(self.windows):
-            self._fast = _LagFilters(kern, self.windows, d, 1, self.future,
+            self._fast = _LagFilters(self.windows, d, 1, self.future,
                                      prior=1.0 / self.diffuse_variance)
         self.reset()
 

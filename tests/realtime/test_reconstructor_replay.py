@@ -29,12 +29,21 @@ OPTIONS = [
 def test_replay_gives_the_streamed_frames(loaded, take, options):
     rec = make(loaded, **options)
     streamed, frames = rec.run(take)
-    replayed, labels, states = rec.replay(take)
-    assert labels == [f.label for f in frames]
-    np.testing.assert_array_equal(states, [f.state for f in frames])
-    np.testing.assert_allclose(replayed, streamed, rtol=1e-9, atol=1e-12)
+    result = rec.replay(take)
+    assert result.push_seconds is None or options.get("assignment") == "soft"
+    assert result.labels == [f.label for f in frames]
+    np.testing.assert_array_equal(result.states, [f.state for f in frames])
+    np.testing.assert_allclose(result.outputs, streamed, rtol=1e-9, atol=1e-12)
     with pytest.raises(GaitkitError, match="flushed"):
         rec.push(take[0])
+    timed = rec.replay(take, timed=True)                    # the streamed path, timed
+    np.testing.assert_array_equal(timed.outputs, streamed)
+    assert timed.labels == result.labels
+    assert timed.push_seconds.shape == (len(take) + 1,) and np.all(timed.push_seconds >= 0)
+    stats = timed.stats(rec.frame_rate)
+    assert stats["frames"] == len(take) and 0 < stats["median_us"] <= stats["p99_us"]
+    assert stats["realtime_factor"] == pytest.approx(stats["replay_fps"] / rec.frame_rate)
+    assert "median_us" not in result.stats(rec.frame_rate)
 
 
 def test_replay_checks_its_input(loaded, take):
