@@ -67,8 +67,27 @@ def _echo(text):
 @click.option("--iterations", type=click.IntRange(0, 100), default=None,
               help="HERest iterations (3).")
 @click.option("--force", is_flag=True, help="Rerun every stage.")
-def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, force):
-    """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest)."""
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Run HInit/HRest (one task per model) and HERest's shards on a local "
+                   "Dask cluster of this many worker processes (needs gaitkit[cluster]).")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="Run them on an existing Dask cluster instead "
+                   "(default: $GAITKIT_SCHEDULER when set).")
+@click.option("--ship-data", is_flag=True,
+              help="Send the parameter files with HERest's shard tasks instead of letting "
+                   "the workers read them from the corpus path.")
+@click.option("--shard-frames", type=click.IntRange(1, None), default=50_000, show_default=True,
+              help="Frames per HERest shard (the partition depends on the corpus only).")
+def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, force,
+          workers, scheduler, ship_data, shard_frames):
+    """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest).
+
+    The model is the same, byte for byte, in process, with --workers N or on
+    a remote --scheduler.
+
+    Example: gaitkit train out/corpus -o out/models --workers 2
+    """
+    from gaitkit.recipe.cluster import open_engine
     from gaitkit.recipe.train import train_models
 
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
@@ -83,11 +102,15 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
         bar.step(done - last[0])
         last[0] = done
     try:
-        report = train_models(corpus_dir, model_dir, config, force=force, progress=progress)
+        with open_engine(workers, scheduler) as engine:
+            report = train_models(corpus_dir, model_dir, config, force=force,
+                                  progress=progress, engine=engine, ship_data=ship_data,
+                                  shard_frames=shard_frames)
     finally:
         bar.close()
     ran = [k for k, v in report["stages"].items() if v != "skipped"]
-    _echo(f"gaitkit train: {model_dir}/hmmdefs ({report['backend']} backend; "
+    _echo(f"gaitkit train: {model_dir}/hmmdefs ({report['backend']} backend, "
+          f"{report['engine']}; "
           f"{len(ran)} stage(s) run, {len(report['stages']) - len(ran)} unchanged)"
           + (f"; HERest average log prob per frame {report['log_prob_per_frame']:.4f}"
              if "log_prob_per_frame" in report else ""))
@@ -239,12 +262,19 @@ def _recipe_options(config):
                    "replay throughput) and options as JSON.")
 @click.option("--labels", "labels_path", type=click.Path(dir_okay=False),
               help="Write the decoded steps as an HTK label file.")
+@click.option("--view", "view_path", type=click.Path(dir_okay=False),
+              help="Also write the input beside the reconstruction as an animation "
+                   "(.html, .gif or .mp4; see gaitkit view), the decoded steps of --labels "
+                   "under it.")
 def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, future,
                 no_mapping, strategy, lag, engine, covariance, input_deltas, calibration,
-                shrinkage, assignment, stats_path, labels_path):
+                shrinkage, assignment, stats_path, labels_path, view_path):
     """Reconstruct a take's lower body from its upper body, streamed frame by frame."""
     from gaitkit.recipe.reconstruct import reconstruct_file
 
+    if view_path:
+        from gaitkit.recipe.view import output_format
+        output_format(view_path)            # a bad extension fails before any work
     _, options = _synthesis_options(config_path, past, current, future, no_mapping, strategy,
                                     lag, engine, covariance, input_deltas, calibration,
                                     assignment, shrinkage)
@@ -255,6 +285,10 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
           f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; whole-file replay "
           f"{t['replay_fps']:.0f} frames/s ({t['realtime_factor']:.0f}x realtime); "
           f"delay {stats['delay_frames']} frame(s)")
+    if view_path:
+        from gaitkit.recipe.view import view_reconstruction
+        view_reconstruction(view_path, input_bvh, output_bvh, labels_path)
+        _echo(f"gaitkit reconstruct: view -> {view_path}")
 
 
 # -------------------------------------------------------------------- evaluate
@@ -268,7 +302,13 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
               help="Write the table as text.")
 @click.option("--quick", is_flag=True,
               help="Leave out the slow rows (full-covariance MLPG, P/F sweeps).")
-def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
+@click.option("--view", "n_views", type=click.IntRange(0, 1000), default=0, show_default=True,
+              help="Write animated views (true, reconstructed, no mapping) of the first N "
+                   "test takes.")
+@click.option("--view-dir", type=click.Path(file_okay=False), default="views",
+              show_default=True, help="Folder of the --view pages (view_<take>.html).")
+def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick, n_views,
+             view_dir):
     """The reconstruction metrics table over a corpus' test takes."""
     from gaitkit.recipe.evaluate import DEFAULT_CONDITIONS, QUICK_CONDITIONS, format_table, \
         write_results
@@ -287,6 +327,10 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
         bar.close()
     write_results(result, json_path, text_path)
     _echo(format_table(result).rstrip())
+    if n_views:
+        from gaitkit.recipe.view import write_test_views
+        views = write_test_views(view_dir, corpus_dir, model_dir, n_views, options=base)
+        _echo(f"views: {len(views)} page(s) in {view_dir}")
 
 
 # ------------------------------------------------------------------------ demo
@@ -300,7 +344,9 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick):
 @click.option("--seconds", type=click.FloatRange(2.0, 120.0), default=None,
               help="Length of each synthetic take (8).")
 @click.option("--no-plots", is_flag=True, help="Skip the plots (no matplotlib needed).")
-def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots):
+@click.option("--view", "n_views", type=click.IntRange(0, 100), default=1, show_default=True,
+              help="Animated views (HTML) of the first N test takes in OUT_DIR/views (0: none).")
+def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, n_views):
     """Synthetic corpus -> prepare -> train -> reconstruct -> evaluate -> plots."""
     from gaitkit.recipe.demo import run_demo
 
@@ -309,7 +355,7 @@ def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots):
         "takes": takes, "seed": seed, "seconds": seconds})
     bar = _Bar("demo", 6)
     try:
-        summary = run_demo(out_dir, config, plots=not no_plots,
+        summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
                            progress=lambda stage: bar.step())
     finally:
         bar.close()
