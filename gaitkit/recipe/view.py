@@ -56,7 +56,6 @@ from gaitkit.mocap.joints import joint_roles
 from gaitkit.mocap.skeleton import forward_kinematics
 from gaitkit.realtime.reconstructor import Reconstructor
 from gaitkit.recipe.evaluate import load_takes
-from gaitkit.recipe.reconstruct import replay_features
 
 __all__ = [
     "FORMATS", "DEFAULT_MAX_FRAMES", "LabelTrack", "ViewTake", "Scene",
@@ -150,7 +149,7 @@ def track_from_frames(labels, states, frame_time) -> LabelTrack:
     Parameters
     ----------
     labels : sequence of str, length T
-        The step of every frame (:class:`~gaitkit.recipe.reconstruct.ReplayResult`).
+        The step of every frame (:class:`~gaitkit.realtime.reconstructor.ReplayResult`).
     states : array-like of int, shape (T,)
         The state of every frame.
     frame_time : float
@@ -1257,7 +1256,7 @@ def write_test_views(out_dir, corpus_dir, model_dir, n_takes, *, options=None,
             statics, spec, frame_time=frame_time, origin=origin), frame_time, name),
             "true", track_from_steps(entry.get("steps"), frame_time), name)]
         for label, r in (("reconstructed", rec), ("no mapping", plain)):
-            result = replay_features(r, statics[:, r.in_static])
+            result = r.replay(statics[:, r.in_static])
             full = statics.copy()
             full[:, r.out_static] = result.outputs
             pose = F.features_to_pose(full, spec, frame_time=frame_time, origin=origin)
