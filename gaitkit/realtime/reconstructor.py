@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitkit.blas import limit_threads
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
@@ -619,18 +618,18 @@ class Reconstructor:
         ReplayResult
         """
         x = self._check_take(inputs)
-        # BLAS at gaitkit's thread count (1 unless --threads/GAITKIT_THREADS
-        # say otherwise) for the whole take: entering the limit costs far
-        # more than a frame, so a live stream's pushes rely on the process
-        # limit the CLI and server set at start-up instead
-        # (tools/bench_reconstructor.py --gc-freeze measures both)
-        with limit_threads():
-            wall = time.perf_counter()
-            if stream or timed or self._soft or x.shape[0] == 0:
-                outputs, labels, states, times = self._stream(x, timed=timed)
-                return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
-            outputs, labels, states = self._replay_batched(x)
-            return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
+        # No BLAS limit is entered here (nor per push): threadpoolctl reads
+        # the process' library list on every entry, ~2-5 ms, more than a
+        # short take's whole replay (tools/bench_reconstructor.py
+        # --gc-freeze).  The realtime path relies on the process-wide limit
+        # set once at start-up (gaitkit.blas.use_threads; the CLI's
+        # --threads, default 1).
+        wall = time.perf_counter()
+        if stream or timed or self._soft or x.shape[0] == 0:
+            outputs, labels, states, times = self._stream(x, timed=timed)
+            return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
+        outputs, labels, states = self._replay_batched(x)
+        return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
 
     def _replay_batched(self, x):
         self.reset()
