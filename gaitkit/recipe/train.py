@@ -49,6 +49,7 @@ from gaitkit.train.herest import HERestOptions
 from gaitkit.train.hinit import HInitOptions
 from gaitkit.train.hrest import HRestOptions
 from gaitkit.train.shards import DEFAULT_SHARD_FRAMES, sharded_e_step
+from gaitkit.warnlog import WarningLog
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES",
            "GAITKIT_TOOLS", "run_htk_command"]
@@ -158,11 +159,14 @@ class Backend:
         if runner is None:
             raise UsageError(f"gaitkit has no mirror taking {type(options).__name__}")
         out = io.StringIO()
+        caught = WarningLog()       # every warning in the log, one line per kind shown
         try:
-            runner(options, out=out)
+            with caught:
+                runner(options, out=out)
         finally:
             with atomic_write(log_path, "w") as log:
-                log.write(out.getvalue())
+                log.write(out.getvalue() + caught.text())
+        caught.reissue(see=log_path)
 
     def run_command(self, tool: str, argv: list, log_path) -> None:
         """Run HTK's `tool` with the command line `argv` (HTK backend only).
