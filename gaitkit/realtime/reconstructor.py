@@ -600,8 +600,8 @@ class Reconstructor:
         # the process' library list on every entry, ~2-5 ms, more than a
         # short take's whole replay (tools/bench_reconstructor.py
         # --gc-freeze).  The realtime path relies on the process-wide limit
-        # set once at start-up (gaitkit.blas.use_threads, or
-        # OPENBLAS_NUM_THREADS=1 before numpy is imported).
+        # set once at start-up (every gaitkit command does it, --threads;
+        # a script calls gaitkit.blas.use_threads).
         wall = time.perf_counter()
         if stream or timed or self._soft or x.shape[0] == 0:
             outputs, labels, states, times = self._stream(x, timed=timed)
