@@ -21,6 +21,7 @@ import click
 from click.core import ParameterSource
 
 from gaitkit import blas
+from gaitkit.cli.errors import PrefixedErrors
 from gaitkit.errors import GaitkitError, GaitkitWarning
 
 __all__ = ["cli", "COMMANDS", "HTK_TOOLS", "GLOBAL_OPTIONS", "GlobalOption"]
@@ -143,9 +144,9 @@ GLOBAL_OPTIONS = (
     GlobalOption(("--debug",), {"is_flag": True, "help": "Show tracebacks and Python's own "
                                 "warning format."}),
     GlobalOption(("--threads",), {"metavar": "N", "default": None,
-                                  "help": f"BLAS threads (default ${blas.ENV_VAR} or "
-                                          f"{blas.DEFAULT_THREADS}); gaitkit's small-matrix "
-                                          "work is fastest single-threaded."},
+                                  "show_default": f"${blas.ENV_VAR} or {blas.DEFAULT_THREADS}",
+                                  "help": "BLAS threads; gaitkit's small-matrix work is "
+                                          "fastest single-threaded."},
                  apply=_set_threads),
 )
 
@@ -219,10 +220,13 @@ class LazyGroup(click.Group):
             def missing(args):
                 raise click.ClickException(f"'gaitkit {name}' is not available in this build")
             return missing
-        return _with_global_options(getattr(module, attr), long_only=name in HTK_TOOLS)
+        command = getattr(module, attr)
+        # the listing of gaitkit --help says what COMMANDS says
+        command.short_help = command.short_help or help_text
+        return _with_global_options(command, long_only=name in HTK_TOOLS)
 
 
-class _Cli(LazyGroup):
+class _Cli(PrefixedErrors, LazyGroup):
     def invoke(self, ctx):
         with warnings.catch_warnings():
             warnings.showwarning = _WarningPrinter(ctx)

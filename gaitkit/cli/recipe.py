@@ -7,11 +7,13 @@ and calls one function of :mod:`gaitkit.recipe`.
 from __future__ import annotations
 
 import json
-import sys
+import os
+import time
 
 import click
 
 from gaitkit.cli.options import cli_values, click_options
+from gaitkit.cli.progress import Progress
 from gaitkit.errors import UsageError
 from gaitkit.realtime.options import SETTINGS
 
@@ -20,6 +22,13 @@ __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 _config_option = click.option(
     "--config", "config_path", type=click.Path(exists=True, dir_okay=False),
     help="Recipe file (TOML); see recipes/gait-reconstruction/config.toml.")
+
+
+def _recipe_default(section, key):
+    """A recipe setting's default, as ``--help`` shows it (``[default: ...]``)."""
+    from gaitkit.recipe.config import default_config
+    value = default_config()[section][key]
+    return f"{value}, or the recipe file's {section}.{key}"
 
 
 def _config(config_path, **sections):
@@ -33,23 +42,68 @@ def _quiet():
     return bool(root.obj and root.obj.get("quiet"))
 
 
-class _Bar:
-    """A click progress bar on stderr, or nothing with -q."""
+#: What each evaluate row costs, relative to the paper's row: measured on the
+#: Bandai-Namco corpus of recipes/gait-reconstruction/bandai.toml (15 test
+#: takes; load average 11 on 2 cores, other agents running): the paper row
+#: 1.4 s, full-covariance MLPG 11 s, GMR on 5 stacked frames 23 s.  Rows not
+#: named cost 1.  The bar's share and ETA follow these weights.
+_ROW_COST = {
+    "mapping P5": 0.7,
+    "mapping P10": 0.7,
+    "mapping full-cov MLPG": 8.0,
+    "ridge baseline, current frame": 0.3,
+    "ridge baseline, 5 frames stacked": 1.2,
+    "GMR baseline, current frame": 6.0,
+    "GMR baseline, 5 frames stacked": 16.0,
+}
 
-    def __init__(self, label, total):
-        self.bar = None if _quiet() else click.progressbar(length=total, label=label,
-                                                           file=sys.stderr)
-        if self.bar is not None:
-            self.bar.__enter__()
 
-    def step(self, n=1):
-        if self.bar is not None:
-            self.bar.update(n)
+def _row_cost(name):
+    return _ROW_COST.get(name, 1.0)
 
-    def close(self):
-        if self.bar is not None:
-            self.bar.__exit__(None, None, None)
-            self.bar = None
+
+def _baseline_rows(context):
+    """The names of evaluate's baseline rows (as gaitkit.recipe.evaluate makes them)."""
+    return [f"{label} baseline, " + ("current frame" if ctx == 0 else f"{ctx + 1} frames stacked")
+            for label in ("ridge", "GMR") for ctx in (0, context)]
+
+
+class _StageTimes:
+    """``progress(stage)`` after each stage: one line on stderr with its time."""
+
+    def __init__(self, prefix):
+        self.prefix = prefix
+        self.last = time.perf_counter()
+
+    def __call__(self, stage):
+        now = time.perf_counter()
+        if not _quiet():
+            click.echo(f"{self.prefix}: {stage} {now - self.last:.1f} s", err=True)
+        self.last = now
+
+
+def _check_order(command, model_dir, corpus_dir):
+    """Refuse a corpus given where the model folder goes (and the other way), with a hint.
+
+    A model folder has ``hmmdefs``; a prepared corpus has ``manifest.json``
+    and no ``hmmdefs``.
+    """
+    def kind(folder):
+        if os.path.isfile(os.path.join(folder, "hmmdefs")):
+            return "model"
+        return "corpus" if os.path.isfile(os.path.join(folder, "manifest.json")) else None
+    if kind(model_dir) == "corpus" and kind(corpus_dir) in ("model", None):
+        raise UsageError(
+            f"{model_dir} is not a gaitkit model folder: hmmdefs is missing; it is a prepared "
+            f"corpus: are the corpus and model folder arguments swapped? (gaitkit {command} "
+            f"MODEL_DIR CORPUS_DIR)")
+
+
+def _renamed(value, old, new):
+    """An option's value, warning once that its name `old` is now `new`."""
+    if value is not None:
+        click.echo(f"gaitkit: warning: {old} is deprecated; use {new}", err=True)
+    return value
 
 
 def _echo(text):
@@ -64,19 +118,24 @@ def _echo(text):
               help="Model folder to create.")
 @_config_option
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default=None,
-              help="In-house mirrors (default) or HTK's own tools (PATH or $HTK_BIN).")
-@click.option("--covariance", type=click.Choice(["full", "diag"]), default=None)
+              show_default=_recipe_default("train", "backend"),
+              help="gaitkit's tool mirrors, or HTK's own tools (on PATH or in $HTK_BIN).")
+@click.option("--covariance", type=click.Choice(["full", "diag"]), default=None,
+              show_default=_recipe_default("train", "covariance"),
+              help="Covariance of the states' Gaussians: full matrices or diagonal.")
 @click.option("--states", type=click.IntRange(1, 50), default=None,
-              help="Emitting states per step model (5).")
+              show_default=_recipe_default("train", "states"),
+              help="Emitting states per step model.")
 @click.option("--iterations", type=click.IntRange(0, 100), default=None,
-              help="HERest iterations (3).")
+              show_default=_recipe_default("train", "herest_iterations"),
+              help="HERest iterations.")
 @click.option("--force", is_flag=True, help="Rerun every stage.")
 @click.option("--workers", type=click.IntRange(1, 4096), default=None,
               help="Run HInit/HRest (one task per model) and HERest's shards on a local "
                    "Dask cluster of this many worker processes (needs gaitkit[cluster]).")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
-              help="Run them on an existing Dask cluster instead "
-                   "(default: $GAITKIT_SCHEDULER when set).")
+              show_default="$GAITKIT_SCHEDULER when set",
+              help="Run them on an existing Dask cluster instead.")
 @click.option("--ship-data", is_flag=True,
               help="Send the parameter files with HERest's shard tasks instead of letting "
                    "the workers read them from the corpus path.")
@@ -87,7 +146,8 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
     """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest).
 
     The model is the same, byte for byte, in process, with --workers N or on
-    a remote --scheduler.
+    a remote --scheduler.  A stage whose settings and input files (by
+    content) are unchanged is skipped; --force reruns them all.
 
     Example: gaitkit train out/corpus -o out/models --workers 2
     """
@@ -97,13 +157,12 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
                                          "states": states, "herest_iterations": iterations})
     n = 3 + 2 * 2 + config["train"]["herest_iterations"]
-    bar = _Bar("training", n)
+    bar = Progress("training", n)
     last = [0]
 
     def progress(stage, done, total):
-        if bar.bar is not None:
-            bar.bar.length = total          # the corpus' number of models decides
-        bar.step(done - last[0])
+        # the corpus' number of models decides the total
+        bar.done(stage, done - last[0], total=total)
         last[0] = done
     try:
         with open_engine(workers, scheduler) as engine:
@@ -126,15 +185,18 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
 @click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @_config_option
 @click.option("--strategy", type=click.Choice(["offline", "viterbi", "filter", "fixed-lag"]),
-              default=None, help="Offline HVite-style Viterbi, or an online strategy.")
+              default=None, show_default=_recipe_default("decode", "strategy"),
+              help="Offline HVite-style Viterbi, or an online strategy.")
 @click.option("--lag", type=click.IntRange(0, 1000), default=None,
+              show_default=_recipe_default("decode", "lag"),
               help="Frames of delay for fixed-lag.")
 @click.option("--mask", type=click.Choice(["input", "all"]), default="input", show_default=True,
-              help="Observed dimensions.")
+              help="Observed dimensions: the input statics, or every dimension.")
 @click.option("--split", type=click.Choice(["test", "train", "all"]), default="test",
-              show_default=True)
+              show_default=True, help="The corpus' takes to decode.")
 @click.option("--network", type=click.Choice(["alternating", "free-loop", "grammar"]),
-              default=None, help="Recognition network (the recipe's [decode] network).")
+              default=None, show_default=_recipe_default("decode", "network"),
+              help="Recognition network.")
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default="gaitkit",
               show_default=True, help="htk: HTK's HParse and HVite (offline, all dims).")
 @click.option("-i", "--mlf", "out_mlf", type=click.Path(dir_okay=False),
@@ -143,20 +205,31 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
               help="Write the figures as JSON.")
 def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, network, backend,
            out_mlf, json_path):
-    """Decode a corpus' takes and score them against their step labels."""
+    """Decode a corpus' takes and score them against their step labels.
+
+    Prints the state agreement (the frames whose decoded model and state are
+    those of the offline alignment on all dimensions) and HResults' %Corr
+    and Acc of the steps.
+
+    Example: gaitkit decode out/models out/corpus --strategy fixed-lag --lag 4
+    """
     from gaitkit.recipe.decode import decode_corpus
 
+    _check_order("decode", model_dir, corpus_dir)
     config = _config(config_path)
     d = config["decode"]
     strategy = strategy or d["strategy"]
     lag = d["lag"] if lag is None else lag
     if lag and strategy != "fixed-lag":
         raise click.UsageError("--lag needs --strategy fixed-lag")
+    if strategy == "fixed-lag" and not lag:
+        # a lag of 0 would decide every frame as viterbi does, silently
+        raise click.UsageError("--strategy fixed-lag needs --lag N (N >= 1 frames of delay)")
     result = decode_corpus(model_dir, corpus_dir, split=split, strategy=strategy, lag=lag,
                            mask=mask, network=network or d["network"], out_mlf=out_mlf,
                            backend=backend)
     _echo(f"{strategy}{' L=' + str(lag) if strategy == 'fixed-lag' else ''} ({mask} dims, "
-          f"{len(result['takes'])} takes): frame agreement "
+          f"{len(result['takes'])} takes): state agreement with the offline alignment "
           f"{100 * result['frame_agreement']:.1f}%, steps %Corr={result['percent_correct']:.2f} "
           f"Acc={result['percent_accuracy']:.2f}"
           + (f", per frame median {result['median_us']:.1f} us, p99 {result['p99_us']:.1f} us"
@@ -176,18 +249,30 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
               help="An HTK label file (steps, or states as HVite -f writes them).")
 @click.option("--steps", default=None, help="Step names instead of a label file, e.g. LRLRLR.")
 @click.option("--mode", type=click.Choice(["batch", "reactive"]), default="batch",
-              show_default=True)
-@click.option("--past", type=click.IntRange(0, 10000), default=20, show_default=True)
-@click.option("--current", type=click.IntRange(1, 10000), default=1, show_default=True)
-@click.option("--future", type=click.IntRange(0, 10000), default=0, show_default=True)
+              show_default=True,
+              help="One MLPG over the whole label sequence (as HMGenS), or MAGE's "
+                   "reactive P/C/F state queue.")
+@click.option("--past", type=click.IntRange(0, 10000), default=20, show_default=True,
+              help="P: past state models in the reactive queue.")
+@click.option("--current", type=click.IntRange(1, 10000), default=1, show_default=True,
+              help="C: state models pushed per reactive iteration.")
+@click.option("--future", type=click.IntRange(0, 10000), default=0, show_default=True,
+              help="F: future state models of the reactive queue.")
 @click.option("--backend", type=click.Choice(["gaitkit", "htk"]), default="gaitkit",
               show_default=True, help="htk: HTS's HMGenS (batch mode).")
+@click.option("--covariance", "covariance", type=click.Choice(["full", "diag"]), default=None,
+              show_default="full in batch mode, diag in reactive mode",
+              help="MLPG precisions: the states' full blocks (as HMGenS) or the marginal "
+                   "variances (much faster).")
 @click.option("--mlpg", "covariance", type=click.Choice(["full", "diag"]), default=None,
-              help="MLPG precisions: the states' full blocks (as HMGenS; the batch default) "
-                   "or the marginal variances (the reactive default, much faster).")
+              hidden=True, help="Old name of --covariance.",
+              callback=lambda ctx, param, value: _renamed(value, "--mlpg", "--covariance"))
 def synthesise(model_dir, out_base, label_file, steps, mode, past, current, future, backend,
                covariance):
-    """Synthesise a whole-body walk from step labels (MLPG, batch or reactive)."""
+    """Synthesise a whole-body walk from step labels (MLPG, batch or reactive).
+
+    Example: gaitkit synthesise out/models --steps LRLRLR -o out/walk
+    """
     from gaitkit.recipe.synthesise import synthesise_labels
 
     if (label_file is None) == (steps is None):
@@ -272,8 +357,8 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
 
 # -------------------------------------------------------------------- evaluate
 @click.command("evaluate")
-@click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @click.argument("model_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("corpus_dir", type=click.Path(exists=True, file_okay=False))
 @_config_option
 @click.option("--json", "json_path", type=click.Path(dir_okay=False),
               help="Write the table as JSON.")
@@ -286,22 +371,30 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
                    "test takes.")
 @click.option("--view-dir", type=click.Path(file_okay=False), default="views",
               show_default=True, help="Folder of the --view pages (view_<take>.html).")
-def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick, n_views,
+def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_views,
              view_dir):
-    """The reconstruction metrics table over a corpus' test takes."""
+    """The reconstruction metrics table over a corpus' test takes.
+
+    The model folder comes first, then the corpus, as for decode.
+
+    Example: gaitkit evaluate out/models out/corpus --text out/results.txt
+    """
     from gaitkit.recipe.evaluate import DEFAULT_CONDITIONS, QUICK_CONDITIONS, format_table, \
         write_results
     from gaitkit.recipe.evaluate import evaluate as run
 
+    _check_order("evaluate", model_dir, corpus_dir)
     config = _config(config_path)
     e = config["evaluate"]
     base = _recipe_options(config)          # the recipe's settings, as gaitkit demo uses them
     conditions = QUICK_CONDITIONS if quick else DEFAULT_CONDITIONS
-    bar = _Bar("evaluating", len(conditions) + (4 if e["baselines"] else 0))
+    rows = [name for name, _ in conditions] + (_baseline_rows(e["context"]) if e["baselines"]
+                                               else [])
+    bar = Progress("evaluating", sum(_row_cost(r) for r in rows))
     try:
         result = run(corpus_dir, model_dir, conditions=conditions, baselines=e["baselines"],
                      context=e["context"], gmr_components=e["gmr_components"],
-                     base_options=base, progress=lambda name: bar.step())
+                     base_options=base, progress=lambda name: bar.start(name, _row_cost(name)))
     finally:
         bar.close()
     write_results(result, json_path, text_path)
@@ -316,12 +409,16 @@ def evaluate(corpus_dir, model_dir, config_path, json_path, text_path, quick, n_
 @click.command("demo")
 @click.argument("out_dir", type=click.Path(file_okay=False))
 @_config_option
-@click.option("--styles", default=None, help="Comma-separated walker styles (default all).")
+@click.option("--styles", default=None, help="Comma-separated walker styles.",
+              show_default="all, or the recipe file's synthetic.styles")
 @click.option("--takes", type=click.IntRange(2, 20), default=None,
-              help="Takes per style (3); the last of each style is the test take.")
-@click.option("--seed", type=int, default=None, help="Random seed of the synthetic walkers (0).")
+              show_default=_recipe_default("synthetic", "takes"),
+              help="Takes per style; the last of each style is the test take.")
+@click.option("--seed", type=int, default=None, show_default=_recipe_default("synthetic", "seed"),
+              help="Random seed of the synthetic walkers.")
 @click.option("--seconds", type=click.FloatRange(2.0, 120.0), default=None,
-              help="Length of each synthetic take (8).")
+              show_default=_recipe_default("synthetic", "seconds"),
+              help="Length of each synthetic take.")
 @click.option("--no-plots", is_flag=True, help="Skip the plots (no matplotlib needed).")
 @click.option("--view", "n_views", type=click.IntRange(0, 100), default=1, show_default=True,
               help="Animated views (HTML) of the first N test takes in OUT_DIR/views (0: none).")
@@ -340,10 +437,6 @@ def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, n_views, 
         "styles": [s.strip() for s in styles.split(",") if s.strip()] if styles else None,
         "takes": takes, "seed": seed, "seconds": seconds})
     _recipe_options(config)
-    bar = _Bar("demo", 6)
-    try:
-        summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
-                           progress=lambda stage: bar.step())
-    finally:
-        bar.close()
+    summary = run_demo(out_dir, config, plots=not no_plots, views=n_views,
+                       progress=_StageTimes("gaitkit demo"))
     _echo(summary["text"].rstrip())

@@ -83,12 +83,17 @@ def serve(model_dir, host, port, send_to, max_streams, eviction, idle_seconds, r
           precision, **settings):
     """Reconstruct streams of input frames with the model in MODEL_DIR, live.
 
-    Over OSC/UDP: send `/gaitkit/frame [id] x1 ... xD` (or `/gaitkit/joints
-    [id] name value ...`), receive `/gaitkit/out [id] index label state
-    v1 ... vK`; control with `/gaitkit/reset`, `/gaitkit/flush`,
-    `/gaitkit/config key value` (any of the settings below, by their name
-    with underscores) and `/gaitkit/status`.  With --stdin: one frame per
-    line in, one output frame per line out, and the same commands as words.
+    \b
+    Over OSC/UDP:
+      send     /gaitkit/frame [id] x1 ... xD
+               /gaitkit/joints [id] name value ...
+      receive  /gaitkit/out [id] index label state v1 ... vK
+      control  /gaitkit/reset, /gaitkit/flush, /gaitkit/status,
+               /gaitkit/config key value (any setting below, by its name
+               with underscores)
+
+    With --stdin: one frame per line in, one output frame per line out, and
+    the same commands as words.
 
     Example: gaitkit serve models/ --port 9000 --future 2
     """
@@ -142,7 +147,7 @@ def serve(model_dir, host, port, send_to, max_streams, eviction, idle_seconds, r
 @click.command("replay")
 @click.argument("take", type=click.Path(exists=True, dir_okay=False))
 @click.option("--to", "to", required=True, callback=_host_port, metavar="HOST:PORT",
-              help="The `gaitkit serve` to stream to.")
+              help="The gaitkit serve to stream to.")
 @click.option("--listen", default="127.0.0.1:0", show_default=True, callback=_host_port,
               metavar="[HOST:]PORT",
               help="Where replies arrive (the server's --send-to, if it has one).")
@@ -168,6 +173,8 @@ def replay(take, to, listen, fast, window, stream_id, columns, manifest, timeout
     Reports end-to-end latency per frame (median, 99th percentile), the
     processing latency without the reconstructor's own delay, and lost
     frames.
+
+    Example: gaitkit replay walk.bvh --to 127.0.0.1:9000 --manifest out/corpus --fast
     """
     from gaitkit.fileio import atomic_write
     from gaitkit.realtime.replay import replay_file, write_outputs
