@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gaitkit.errors import GaitkitError
-from gaitkit.decode.network import RecognitionNetwork
+from gaitkit.decode.network import WITHIN, RecognitionNetwork
 from gaitkit.decode.viterbi import StateScorer
 
 __all__ = ["OnlineDecoder", "FrameDecision", "STRATEGIES"]
@@ -160,7 +160,7 @@ class OnlineDecoder:
     """
 
     def __init__(self, network: RecognitionNetwork, dims=None, strategy: str = "viterbi",
-                 lag: int = 0):
+                 lag: int = 0, durations=None, resync=None):
         if strategy not in STRATEGIES:
             raise GaitkitError(f"unknown decoding strategy {strategy!r} "
                                f"(choose from {', '.join(STRATEGIES)})")
@@ -195,6 +195,25 @@ class OnlineDecoder:
         self._member = member.astype(np.float64)                 # (n_models, S)
         self._member_pos = self._member * self._position
         self._inst = net.state_model_inst
+        self.durations = self._duration_bounds(durations)
+        if resync is not None and not (isinstance(resync, (int, float)) and resync >= 0):
+            raise GaitkitError(f"resync must be a log-score margin >= 0 or None, got {resync!r}")
+        if resync is not None and strategy != "viterbi":
+            raise GaitkitError(f"resync applies to the 'viterbi' strategy, not {strategy!r}")
+        self.resync = None if resync is None else float(resync)
+        # the decision path: from a decided state, the states it may go to
+        # next (itself and its successors), and whether that stays in the step
+        succ = np.eye(S, dtype=bool)
+        finite = np.isfinite(net.log_trans)
+        succ[net.pred[finite], np.nonzero(finite)[0]] = True
+        self._succ = succ
+        self._succ_within = succ & (net.state_model_inst[:, None] == net.state_model_inst[None, :]) \
+            & (np.asarray(net.state_num)[None, :] >= np.asarray(net.state_num)[:, None])
+        self._dmin_state = np.ones(S, dtype=np.intp)
+        if self.durations:
+            for name, (d_min, _) in self.durations.items():
+                self._dmin_state[net.state_model == name] = d_min
+        self._allowed_next = np.empty(S, dtype=bool)
         # state, preallocated
         R = lag + 1
         self._ring = R
@@ -209,7 +228,97 @@ class OnlineDecoder:
         self._post = np.empty(S)
         self._cand = np.empty(net.pred.shape)
         self._csum = np.empty(net.pred.shape)
+        self._dur = np.ones(S, dtype=np.intp)
         self.reset()
+
+    def _duration_bounds(self, durations):
+        """Per-predecessor step-duration bounds of `durations` (see the class doc)."""
+        if durations is None:
+            return None
+        net = self.network
+        names = {str(m) for m in net.state_model}
+        unknown = sorted(set(durations) - names)
+        if unknown:
+            raise GaitkitError(f"duration bounds for model(s) {', '.join(unknown)} that the "
+                               f"network does not use ({', '.join(sorted(names))})")
+        lo = np.ones(len(net.state_model), dtype=np.intp)
+        hi = np.full(len(net.state_model), np.iinfo(np.intp).max, dtype=np.intp)
+        clean = {}
+        for name, bounds in durations.items():
+            try:
+                d_min, d_max = (int(v) for v in bounds)
+            except (TypeError, ValueError):
+                raise GaitkitError(f"duration bounds of model {name!r} must be two whole "
+                                   f"numbers of frames (min, max), got {bounds!r}") from None
+            if not 1 <= d_min <= d_max:
+                raise GaitkitError(f"duration bounds of model {name!r} must satisfy "
+                                   f"1 <= min <= max, got ({d_min}, {d_max})")
+            at = net.state_model == name
+            lo[at], hi[at] = d_min, d_max
+            clean[name] = (d_min, d_max)
+        self._within = np.asarray(net.boundary == WITHIN)
+        self._dmin_pred = lo[net.pred]
+        self._dmax_pred = hi[net.pred]
+        return clean
+
+    def _follow(self, delta):
+        """The viterbi strategy's decision for the newest frame.
+
+        Without `resync`: the best partial path's state (the paper's).
+        With it: the decision path moves only along the network (it stays
+        or goes to a successor, and leaves a step no sooner than the
+        step's shortest duration), choosing the best partial score among
+        those states, unless the best state of all is more than `resync`
+        log units ahead: then it re-synchronises there.  The partial paths
+        flip between near-equal hypotheses from frame to frame; following
+        one path keeps a flip from counting as a step.
+        """
+        best = int(delta.argmax())
+        if self.resync is None:
+            return best
+        j = self._decided
+        if j < 0:
+            nxt = best
+        else:
+            ok = self._allowed_next
+            np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j], out=ok)
+            ok &= self._succ[j]
+            local = int(np.where(ok, delta, -np.inf).argmax())
+            nxt = local
+            if delta[best] - delta[local] > self.resync:
+                nxt = best
+                self.resyncs += 1
+        self._decided_dur = self._decided_dur + 1 if j >= 0 and self._succ_within[j, nxt] \
+            else 1
+        self._decided = nxt
+        return nxt
+
+    def _best_predecessor(self, delta):
+        """The predecessor column chosen for every state: the Viterbi max,
+        over the transitions the step-duration bounds allow.
+
+        Fills ``self._cand`` with the candidate scores and, with bounds,
+        moves ``self._dur`` (frames the chosen path has spent in the
+        state's model instance) one frame on.
+        """
+        cand = self._cand
+        np.add(delta[self._pred], self._log_trans, out=cand)
+        if self.durations is None:
+            return cand.argmax(axis=1)
+        dur_pred = self._dur[self._pred]
+        # stay in the model while it is shorter than its longest step; leave
+        # it once it is as long as its shortest
+        allowed = np.where(self._within, dur_pred < self._dmax_pred,
+                           dur_pred >= self._dmin_pred)
+        k = np.where(allowed, cand, -np.inf).argmax(axis=1)
+        # a state all of whose transitions the bounds forbid keeps its
+        # unconstrained best, so that the network can never be left empty
+        dead = ~(allowed[self._rows, k] & np.isfinite(cand[self._rows, k]))
+        if dead.any():
+            k[dead] = cand[dead].argmax(axis=1)
+        np.add(dur_pred[self._rows, k], 1, out=self._dur)
+        self._dur[~self._within[self._rows, k]] = 1
+        return k
 
     @classmethod
     def from_model_set(cls, model_set, names=("L", "R"), *, network: str = "alternating",
@@ -241,6 +350,10 @@ class OnlineDecoder:
     def reset(self):
         """Forget the stream: the next frame is frame 0 again."""
         self.t = 0
+        self._dur.fill(1)
+        self._decided = -1                 # the decision path's state and its
+        self._decided_dur = 0              # frames in the decided step so far
+        self.resyncs = 0
         self._delta.fill(-np.inf)
         self._post.fill(0.0)
         self._back.fill(0)
@@ -350,17 +463,20 @@ class OnlineDecoder:
         if not out.size:
             return out
         delta = self._log_init + log_b[0]
-        pred, log_trans, rows, cand = self._pred, self._log_trans, self._rows, self._cand
+        rows, cand = self._rows, self._cand
         for t in range(log_b.shape[0]):
             if t:
-                np.add(delta[pred], log_trans, out=cand)
-                delta = cand[rows, cand.argmax(axis=1)] + log_b[t]
+                k = self._best_predecessor(delta)
+                delta = cand[rows, k] + log_b[t]
             best = delta.max()
             if not np.isfinite(best):
                 raise GaitkitError(f"frame {t}: no state of the network can emit it "
                                    f"(all partial paths are impossible)")
             delta -= best
-            out[t] = delta.argmax()
+            out[t] = self._follow(delta)
+        resyncs = self.resyncs
+        self.reset()
+        self.resyncs = resyncs
         return out
 
     def _advance(self, log_b):
@@ -375,8 +491,7 @@ class OnlineDecoder:
             np.multiply(self._init_sum, b, out=post)
         else:
             cand = self._cand
-            np.add(delta[self._pred], self._log_trans, out=cand)
-            k = cand.argmax(axis=1)
+            k = self._best_predecessor(delta)
             self._back[slot] = self._pred[self._rows, k]
             np.add(cand[self._rows, k], log_b, out=delta)
             np.multiply(post[self._pred], self._trans_sum, out=self._csum)
@@ -402,7 +517,7 @@ class OnlineDecoder:
         self._b_ring[slot] = b
         self.t += 1
         if self.strategy == "viterbi":
-            return self._decision(self.t - 1, int(delta.argmax()))
+            return self._decision(self.t - 1, self._follow(delta))
         if self.t <= self.lag:
             return None
         if self.strategy == "filter":
