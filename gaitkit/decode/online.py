@@ -201,6 +201,7 @@ class OnlineDecoder:
         if resync is not None and strategy != "viterbi":
             raise GaitkitError(f"resync applies to the 'viterbi' strategy, not {strategy!r}")
         self.resync = None if resync is None else float(resync)
+        self._resync_margin = None if resync is None else self.resync * self._scorer.n_dims
         # the decision path: from a decided state, the states it may go to
         # next (itself and its successors), and whether that stays in the step
         succ = np.eye(S, dtype=bool)
@@ -210,9 +211,11 @@ class OnlineDecoder:
         self._succ_within = succ & (net.state_model_inst[:, None] == net.state_model_inst[None, :]) \
             & (np.asarray(net.state_num)[None, :] >= np.asarray(net.state_num)[:, None])
         self._dmin_state = np.ones(S, dtype=np.intp)
+        self._dmax_state = np.full(S, np.iinfo(np.intp).max, dtype=np.intp)
         if self.durations:
-            for name, (d_min, _) in self.durations.items():
+            for name, (d_min, d_max) in self.durations.items():
                 self._dmin_state[net.state_model == name] = d_min
+                self._dmax_state[net.state_model == name] = d_max
         self._allowed_next = np.empty(S, dtype=bool)
         # state, preallocated
         R = lag + 1
@@ -281,11 +284,15 @@ class OnlineDecoder:
             nxt = best
         else:
             ok = self._allowed_next
-            np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j], out=ok)
+            if self._decided_dur >= self._dmax_state[j]:
+                np.logical_not(self._succ_within[j], out=ok)      # the step must end
+            else:
+                np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j],
+                              out=ok)
             ok &= self._succ[j]
             local = int(np.where(ok, delta, -np.inf).argmax())
             nxt = local
-            if delta[best] - delta[local] > self.resync:
+            if not ok[local] or delta[best] - delta[local] > self._resync_margin:
                 nxt = best
                 self.resyncs += 1
         self._decided_dur = self._decided_dur + 1 if j >= 0 and self._succ_within[j, nxt] \

@@ -40,7 +40,8 @@ from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
 
 __all__ = ["Reconstructor", "OutputFrame", "Calibration", "load_model_dir", "corpus_windows",
-           "ENGINES", "CALIBRATIONS", "ASSIGNMENTS"]
+           "ENGINES", "CALIBRATIONS", "ASSIGNMENTS", "DECODER_INPUTS", "DEFAULT_RESYNC",
+           "phase_features", "step_duration_bounds", "training_step_frames"]
 
 ENGINES = ("window", "recursive")
 ASSIGNMENTS = ("hard", "soft")
@@ -192,6 +193,73 @@ def load_model_dir(model_dir):
     return model_set, manifest, stats
 
 
+#: The decision path's re-synchronisation margin (log units of the partial
+#: Viterbi scores per observed dimension), chosen on the Bandai held-out
+#: takes (README: 270 log units over the 90 observed dimensions).
+DEFAULT_RESYNC = 3.0
+#: Seconds of input whose mean the decoder's offset calibration takes.
+PHASE_CALIBRATION_SECONDS = 2.0
+DECODER_INPUTS = ("phase", "mapping")
+#: Step-duration bounds relative to the training steps: the shortest allowed
+#: is this fraction of the median step, the longest this multiple of the
+#: longest step.
+STEP_MIN_OF_MEDIAN, STEP_MAX_OF_LONGEST = 0.6, 1.3
+
+
+def training_step_frames(manifest) -> dict:
+    """Frames of every complete training step, per model: ``{name: [n, ...]}``.
+
+    A take's first and last steps are cut by the take's ends, so they are
+    left out (unless a model has no other step).
+    """
+    full, cut = {}, {}
+    for f in manifest.get("files", ()):
+        if f.get("split") != "train":
+            continue
+        steps = f.get("steps") or []
+        for k, (start, end, name) in enumerate(steps):
+            (full if 0 < k < len(steps) - 1 else cut).setdefault(str(name), []).append(
+                int(end) - int(start))
+    return {m: full.get(m) or cut[m] for m in set(full) | set(cut)}
+
+
+def step_duration_bounds(step_frames) -> dict | None:
+    """The decoder's ``(min, max)`` step durations in frames per model, or
+    None without training steps (see :data:`STEP_MIN_OF_MEDIAN`)."""
+    if not step_frames:
+        return None
+    return {m: (max(1, int(np.floor(STEP_MIN_OF_MEDIAN * np.median(v)))),
+                max(1, int(np.ceil(STEP_MAX_OF_LONGEST * max(v)))))
+            for m, v in step_frames.items()}
+
+
+def expected_duration_bounds(model_set, names, factor=3.0) -> dict:
+    """Step-duration bounds without training steps: at most `factor` times
+    each model's expected duration (``sum 1 / (1 - a_ii)`` over its
+    emitting states), at least one frame."""
+    out = {}
+    for name in names:
+        a = np.diag(np.asarray(model_set[name].trans_mat, dtype=np.float64))[1:-1]
+        expected = float(np.sum(1.0 / np.maximum(1.0 - a, 1e-6)))
+        out[name] = (1, max(1, int(np.ceil(factor * expected))))
+    return out
+
+
+def phase_features(statics) -> np.ndarray:
+    """The decoder's observation of a take: statics and their causal first
+    differences (``x_t - x_(t-1)``, 0 at the first frame), shape (T, 2n).
+
+    The difference stands for the models' delta (the central difference,
+    which needs the next frame); it lags it by half a frame and adds no
+    delay.  It carries the phase of the arm swing that the statics alone
+    leave ambiguous.
+    """
+    x = np.asarray(statics, dtype=np.float64)
+    d = np.zeros_like(x)
+    d[1:] = x[1:] - x[:-1]
+    return np.hstack([x, d])
+
+
 class Reconstructor:
     """Decoder + mapping + state queue + MLPG, one frame at a time.
 
@@ -222,11 +290,25 @@ class Reconstructor:
         Mean of every model dimension over the training data (needed by a
         calibration).
     network : {"alternating", "free-loop"}
-    shrinkage : float, >= 0
+    shrinkage : float >= 0, or None
         Ridge shrinkage of the per-state regressions, relative to the input
-        variances (0, the default, is the exact conditional of the paper).
-        With few training frames per state the exact regression overfits;
-        0.3 to 1 generalises better on the Bandai corpus.
+        variances (0 is the exact conditional of the paper).  None (the
+        default; also any negative value, the recipe's "auto") takes the
+        model folder's choice, made by leave-one-take-out cross-validation
+        in ``gaitkit train`` (the manifest's ``tuning``; 0 without one).
+    decoder_input : {"phase", "mapping"}
+        What the online decoder observes.  ``"phase"`` (default): the input
+        statics, offset-calibrated over their first
+        :data:`PHASE_CALIBRATION_SECONDS` towards the training mean, and
+        their causal first differences (:func:`phase_features`; no delay).
+        ``"mapping"``: the mapping's input (the paper's).
+    resync : float or None
+        The decision path's re-synchronisation margin
+        (:class:`~gaitkit.decode.online.OnlineDecoder`; viterbi strategy
+        only); None decides the best partial path's state (the paper's).
+    step_bounds : bool
+        Bound the decoder's step durations by the training steps
+        (:func:`step_duration_bounds`).
     assignment : {"hard", "soft"}
         ``"hard"`` (the paper's): each frame is mapped with its decoded
         state only.  ``"soft"``: with every state, weighted by the decoder's
@@ -245,7 +327,8 @@ class Reconstructor:
     def __init__(self, model_set, manifest, *, strategy="viterbi", lag=0, past=20, current=1,
                  future=0, mapping=True, engine="window", covariance="diag",
                  input_deltas=False, calibration="none", calibration_seconds=2.0,
-                 train_mean=None, network="alternating", assignment="hard", shrinkage=0.0):
+                 train_mean=None, network="alternating", assignment="hard", shrinkage=None,
+                 decoder_input="phase", resync=DEFAULT_RESYNC, step_bounds=True):
         if engine not in ENGINES:
             raise UsageError(f"unknown engine {engine!r} (choose {', '.join(ENGINES)})")
         if assignment not in ASSIGNMENTS:
@@ -256,9 +339,15 @@ class Reconstructor:
                 raise UsageError(f"{what} must be a whole number >= 0, got {v!r}")
         if current < 1:
             raise UsageError(f"current must be >= 1, got {current}")
+        if shrinkage is None or (isinstance(shrinkage, (int, float)) and shrinkage < 0):
+            # the model folder's cross-validated choice (gaitkit train), else exact
+            shrinkage = float((manifest.get("tuning") or {}).get("shrinkage", 0.0))
         if isinstance(shrinkage, bool) or not (isinstance(shrinkage, (int, float))
                                                and shrinkage >= 0):
             raise UsageError(f"shrinkage must be a number >= 0, got {shrinkage!r}")
+        if decoder_input not in DECODER_INPUTS:
+            raise UsageError(f"unknown decoder input {decoder_input!r} "
+                             f"(choose {', '.join(DECODER_INPUTS)})")
         self.model_set = model_set
         self.manifest = manifest
         self.options = dict(strategy=strategy, lag=int(lag), past=int(past),
@@ -266,7 +355,10 @@ class Reconstructor:
                             engine=engine, covariance=covariance,
                             input_deltas=bool(input_deltas), calibration=calibration,
                             calibration_seconds=float(calibration_seconds), network=network,
-                            assignment=assignment, shrinkage=float(shrinkage))
+                            assignment=assignment, shrinkage=float(shrinkage),
+                            decoder_input=decoder_input,
+                            resync=None if resync is None else float(resync),
+                            step_bounds=bool(step_bounds))
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -301,7 +393,18 @@ class Reconstructor:
                              "alternating or free-loop (a grammar network is for offline decoding)")
         else:
             raise UsageError(f"unknown network {network!r} (choose alternating, free-loop)")
-        self.decoder = OnlineDecoder(net, dims=x_dims, strategy=strategy, lag=lag)
+        self.step_frames = training_step_frames(manifest)
+        bounds = None
+        if step_bounds:
+            bounds = step_duration_bounds(self.step_frames) or expected_duration_bounds(
+                model_set, labels)
+        self._phase = decoder_input == "phase"
+        dec_dims = stacked_dims(in_static, n_static, 2) if self._phase and n_windows >= 2 \
+            else x_dims
+        self._phase = self._phase and n_windows >= 2
+        self.decoder = OnlineDecoder(net, dims=dec_dims, strategy=strategy, lag=lag,
+                                     durations=bounds,
+                                     resync=resync if strategy == "viterbi" else None)
         # mapping, once per state and mask
         gaussians, state_labels = [], []
         for hmm, k, state in model_set.emitting_states():
@@ -333,6 +436,10 @@ class Reconstructor:
             raise UsageError("a calibration needs the training data's mean "
                              "(train_stats.json in the model folder)")
         self._train_mean = train_mean
+        self._phase_calibration = Calibration("offset" if target is not None else "none",
+                                              target if target is not None
+                                              else np.zeros(in_static.size),
+                                              self.frame_rate, PHASE_CALIBRATION_SECONDS)
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
                                        self.frame_rate, calibration_seconds)
@@ -362,6 +469,9 @@ class Reconstructor:
         self.frames_out = 0
         self._flushed = False
         self._raw = deque(maxlen=self._hist)          # calibrated input statics
+        self._phase_calibration.reset()
+        self._phase_prev = None                        # the decoder's last static input
+        self._phase_obs = {}                           # frame -> decoder observation
         self._obs = {}                                 # frame -> observed vector
         self._decisions = deque()                      # (frame, label, state, score)
 
@@ -451,7 +561,7 @@ class Reconstructor:
         decisions = []
         for f, x in observed:
             self._obs[f] = x
-            d = self.decoder.push(x)
+            d = self.decoder.push(self._phase_obs.pop(f) if self._phase else x)
             if d is not None:
                 decisions.append((d.frame, d.label, d.state, d.score, d.index,
                                   self._obs.pop(d.frame), self._state_weights(d.frame)))
@@ -481,6 +591,11 @@ class Reconstructor:
             raise GaitkitError(f"frame {self.frames_in}: input has NaN or infinite values")
         t = self.frames_in
         self.frames_in += 1
+        if self._phase:
+            xc = self._phase_calibration(x)
+            prev = xc if self._phase_prev is None else self._phase_prev
+            self._phase_obs[t] = np.concatenate([xc, xc - prev])
+            self._phase_prev = xc
         self._raw.append(self.calibration(x))
         return self._synthesise(self._decide(self._observed(t)))
 
@@ -543,10 +658,11 @@ class Reconstructor:
             delta = sum(c * raw[np.clip(t + j, 0, n - 1)]
                         for j, c in zip(range(win.left, win.right + 1), win.coefficients) if c)
             obs = np.hstack([raw, delta])
+        dec_obs = phase_features(self._phase_calibration.apply_all(x)) if self._phase else obs
         if self.options["strategy"] == "viterbi":
-            net_states = self.decoder.viterbi_states(obs)
+            net_states = self.decoder.viterbi_states(dec_obs)
         else:
-            decisions = self.decoder.push_many(obs) + self.decoder.flush()
+            decisions = self.decoder.push_many(dec_obs) + self.decoder.flush()
             if len(decisions) != n:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)

@@ -184,7 +184,9 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
 
 def test_offset_calibration_removes_a_constant_input_shift(loaded, take):
     shift = np.full(take.shape[1], 0.25)                     # radians on every input
-    plain = make(loaded)
+    # the decoder observes the mapping's input here: its own ("phase") input
+    # is calibrated towards the training mean, which `own` changes below
+    plain = make(loaded, decoder_input="mapping")
     base, _ = plain.run(take)
     shifted, _ = plain.run(take + shift)
     assert np.abs(shifted - base).max() > 0.05               # the shift matters
@@ -202,7 +204,7 @@ def test_offset_calibration_removes_a_constant_input_shift(loaded, take):
     mean = np.array(stats["mean"])
     mean[manifest["mask"]["input_static"]] = take[:n].mean(axis=0)
     own = Reconstructor(model_set, manifest, train_mean=mean, calibration="offset",
-                        calibration_seconds=1.0)
+                        calibration_seconds=1.0, decoder_input="mapping")
     c, _ = own.run(take + shift)
     later = slice(n + 20, None)
     np.testing.assert_allclose(c[later], base[later], rtol=0, atol=1e-6)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gaitkit.errors import GaitkitError
+from gaitkit.realtime.reconstructor import phase_features
 from gaitkit.synth.mlpg import solve_banded_many
 from gaitkit.synth.reactive import WindowMLPG
 from gaitkit.synth.windows import hts_windows, regression_windows
@@ -94,7 +95,7 @@ def test_window_engine_run_weighted_equals_pushing(windows, pcf):
 def test_viterbi_states_are_the_pushed_decisions(loaded, take):
     rec = make(loaded)
     dec = rec.decoder
-    x = take[:, :]
+    x = phase_features(rec._phase_calibration.apply_all(take))
     fast = dec.viterbi_states(x)
     dec.reset()
     np.testing.assert_array_equal(fast, [dec.push(row).index for row in x])
