@@ -22,6 +22,12 @@ default
     column is left out of the mean: the held-out style is unknown to the
     classifier (trained on the real legs of the training styles), so it
     is 0 by construction.
+``--both-splits``
+    train on ``*_001`` / test on ``*_002`` and the reverse, each with the
+    recipe's defaults (no flags), the paper's exact set-up, no mapping and
+    the baselines; a per-take table (rotation error of each row, the
+    defaults over ridge-with-history, the decoded steps against the
+    automatic labels): ``<split>/results.*`` and ``both-splits.txt|json``.
 ``--calibration``
     a new performer: the models of the default experiment are tested on
     the ``*_002`` takes whose input has been shifted by a constant rest
@@ -38,7 +44,7 @@ default
 
 Usage::
 
-    python tools/evaluate_bandai.py [--work DIR] [--quick] [--loso [--styles a,b]]
+    python tools/evaluate_bandai.py [--work DIR] [--quick] [--both-splits] [--loso [--styles a,b]]
                                     [--calibration [--shift-deg 20] [--shift-joints Shoulder_L]]
 """
 from __future__ import annotations
@@ -177,6 +183,103 @@ def _print_warnings(seen):
     log(f"{len(seen)} distinct gaitkit warnings" + (":" if seen else ""))
     for w in seen[:20]:
         log("  " + w)
+
+
+# ---------------------------------------------------------------- (d) both splits
+#: the rows of --both-splits: the recipe's defaults, the paper's exact set-up
+#: (no decoder recovery, exact regression) and the average walk; the ridge
+#: and GMR baselines are added by the evaluation
+BOTH_CONDITIONS = (
+    ("recipe defaults", {}),
+    ("paper (exact mapping, plain forward Viterbi)",
+     {"shrinkage": 0.0, "decoder_input": "mapping", "resync": None, "step_bounds": False}),
+    ("no mapping (state means)", {"mapping": False}),
+)
+SPLITS = (("train 001 / test 002", "*_002", "split-001-002"),
+          ("train 002 / test 001", "*_001", "split-002-001"))
+
+
+def decode_per_take(corpus_dir, model_dir, config):
+    """Per test take: the default reconstructor's steps against the automatic
+    labels (HResults %Corr / %Acc) and its longest run on one model."""
+    from gaitkit.decode.results import Scorer
+    from gaitkit.recipe.decode import runs_to_labels
+
+    model_set, manifest, stats = load_model_dir(model_dir)
+    rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"), **base_options(config))
+    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
+    out = {}
+    for name, _, s in E.load_takes(corpus_dir, manifest, "test"):
+        _, labels, states = rec.replay(s[:, in_static])
+        steps = runs_to_labels(labels, states, 1)
+        ref = [lab for _, _, lab in next(f for f in manifest["files"]
+                                         if f["name"] == name)["steps"]]
+        c = Scorer(list(manifest["labels"])).add(name, ref, [lab.name for lab in steps])
+        out[name] = {"steps_ref": len(ref), "steps_rec": len(steps),
+                     "corr": c.percent_correct(), "acc": c.percent_accuracy(),
+                     "longest_run_s": max(lab.end - lab.start for lab in steps)
+                     / float(manifest["frame_rate"])}
+    return out
+
+
+def experiment_both(args, config):
+    """Both Bandai splits with the recipe's defaults, the baselines and a per-take table."""
+    summary, texts = {}, []
+    for title, pattern, sub in SPLITS:
+        work = os.path.join(args.work, sub)
+        corpus, models = os.path.join(work, "corpus"), os.path.join(work, "models")
+        seen = []
+        log(f"[{sub}] prepare ({title})")
+        prepare(args.data, corpus, config, pattern)
+        report = train(corpus, models, config, seen)
+        log(f"[{sub}] evaluate")
+        result = run_evaluation(corpus, models, config, BOTH_CONDITIONS, seen)
+        result["unit"] = args.unit
+        with open(os.path.join(models, "manifest.json"), encoding="utf-8") as f:
+            result["tuning"] = json.load(f).get("tuning")
+        result["train_report"] = report
+        result["decode"] = decode_per_take(corpus, models, config)
+        E.write_results(result, os.path.join(work, "results.json"),
+                        os.path.join(work, "results.txt"))
+        text = f"{title}\n" + E.format_table(result) + format_per_take(result)
+        texts.append(text)
+        log(text)
+        summary[sub] = result
+    text = "\n".join(texts)
+    with atomic_write(os.path.join(args.work, "both-splits.txt"), "w") as f:
+        f.write(text)
+    write_json(os.path.join(args.work, "both-splits.json"), summary)
+    return summary
+
+
+def format_per_take(result) -> str:
+    """Per test take: rotation error of the defaults, the paper's set-up and the
+    ridge baselines, the defaults over ridge-with-history, the decoded steps."""
+    rows = {r["condition"]: r for r in result["rows"]}
+    cols = [("defaults", "recipe defaults"),
+            ("paper", "paper (exact mapping, plain forward Viterbi)"),
+            ("no map", "no mapping (state means)"),
+            ("ridge t", "ridge baseline, current frame"),
+            ("ridge t-4", next(c for c in rows if c.startswith("ridge baseline, ")
+                               and "stacked" in c)),
+            ("GMR t", "GMR baseline, current frame")]
+    head = (f"{'take':34s}" + "".join(f"{h:>10s}" for h, _ in cols)
+            + f"{'x ridge':>8s} {'steps':>7s} {'%Corr':>6s} {'%Acc':>6s} {'run(s)':>6s}")
+    lines = ["per take: rot (deg)", head, "-" * len(head)]
+    tuning = result.get("tuning") or {}
+    for k, name in enumerate(result["test_takes"]):
+        vals = [rows[c]["per_take"][k] for _, c in cols]
+        d = result["decode"][name]
+        lines.append(f"{name:34s}" + "".join(f"{v:10.2f}" for v in vals)
+                     + f"{vals[0] / vals[4]:8.2f} {d['steps_rec']:3d}/{d['steps_ref']:<3d} "
+                       f"{d['corr']:6.1f} {d['acc']:6.1f} {d['longest_run_s']:6.2f}")
+    lines.append(f"{'mean':34s}" + "".join(f"{rows[c]['rot_deg']:10.2f}" for _, c in cols))
+    acc = [d["acc"] for d in result["decode"].values()]
+    lines.append(f"steps %Acc per take: min {min(acc):.1f}, mean {np.mean(acc):.1f}; "
+                 f"shrinkage chosen by leave-one-take-out: {tuning.get('shrinkage')} "
+                 f"(input deltas {tuning.get('input_deltas')}, CV error "
+                 f"{tuning.get('error_deg', float('nan')):.2f} deg)")
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------- (b) leave one style out
@@ -385,6 +488,8 @@ def main(argv=None) -> int:
                    help="the new-performer experiment (shifted input)")
     p.add_argument("--shift-deg", type=float, default=20.0)
     p.add_argument("--shift-joints", default="Shoulder_L")
+    p.add_argument("--both-splits", action="store_true",
+                   help="train 001/test 002 and the reverse: defaults, baselines, per-take table")
     p.add_argument("--main", action="store_true",
                    help="also run the train-001/test-002 table with --loso/--calibration")
     p.add_argument("--unit", default="cm", help="the skeleton's length unit (Bandai: cm)")
@@ -397,7 +502,11 @@ def main(argv=None) -> int:
         config = load_config(args.config)
         os.makedirs(args.work, exist_ok=True)
         t0 = time.perf_counter()
-        if args.main or not (args.loso or args.calibration):
+        if args.both_splits:
+            t = time.perf_counter()
+            experiment_both(args, config)
+            log(f"[both splits] wall time {time.perf_counter() - t:.1f} s")
+        if args.main or not (args.loso or args.calibration or args.both_splits):
             t = time.perf_counter()
             experiment_main(args, config)
             log(f"[main] wall time {time.perf_counter() - t:.1f} s")

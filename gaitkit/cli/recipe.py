@@ -254,6 +254,7 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, past, current, fu
           f"{t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; replay "
           f"{t['replay_fps']:.0f} frames/s ({t['realtime_factor']:.0f}x realtime); "
           f"delay {stats['delay_frames']} frame(s)")
+    _echo(f"gaitkit reconstruct: {stats['decode']['summary']}")
 
 
 # -------------------------------------------------------------------- evaluate

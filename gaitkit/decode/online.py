@@ -208,6 +208,7 @@ class OnlineDecoder:
         finite = np.isfinite(net.log_trans)
         succ[net.pred[finite], np.nonzero(finite)[0]] = True
         self._succ = succ
+        self._same_inst = net.state_model_inst[:, None] == net.state_model_inst[None, :]
         self._succ_within = succ & (net.state_model_inst[:, None] == net.state_model_inst[None, :]) \
             & (np.asarray(net.state_num)[None, :] >= np.asarray(net.state_num)[:, None])
         self._dmin_state = np.ones(S, dtype=np.intp)
@@ -285,7 +286,9 @@ class OnlineDecoder:
         else:
             ok = self._allowed_next
             if self._decided_dur >= self._dmax_state[j]:
-                np.logical_not(self._succ_within[j], out=ok)      # the step must end
+                np.logical_not(self._succ_within[j], out=ok)      # the step must end,
+                # and a re-synchronisation may not restart it either
+                best = int(np.where(self._same_inst[j], -np.inf, delta).argmax())
             else:
                 np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j],
                               out=ok)

@@ -192,7 +192,8 @@ def regression_row(name, predict, takes, scorer, in_static) -> dict:
 
 
 def _summarise(name, per_take, styles_true, styles_pred, timing=None):
-    row = {"condition": name, "takes": len(per_take)}
+    row = {"condition": name, "takes": len(per_take),
+           "per_take": [m["rot_deg"] for m in per_take]}
     for k in ("rot_deg", "pos", "jerk"):
         row[k] = float(np.mean([m[k] for m in per_take]))
     row["style_acc"] = float(np.mean([a == b for a, b in zip(styles_true, styles_pred)]))

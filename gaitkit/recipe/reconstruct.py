@@ -11,10 +11,12 @@ import json
 import os
 import time
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
@@ -150,6 +152,49 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
     return out, result
 
 
+def decode_summary(labels, states, frame_rate, step_frames=None, name="take") -> dict:
+    """The decoded steps of a take in one line, and a warning for a lock-up.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        The decided model per frame.
+    states : sequence of int
+        The decided HTK state number per frame.
+    frame_rate : float, frames per second
+    step_frames : dict, optional
+        Training step lengths per model (frames), as
+        :func:`~gaitkit.realtime.reconstructor.training_step_frames` gives.
+    name : str
+        The take, for the message.
+
+    Returns
+    -------
+    dict
+        ``steps``, ``frames``, ``longest_run_s`` (seconds on one model),
+        ``longest_training_step_s`` (or None) and the line ``summary``.
+        Warns (:class:`~gaitkit.errors.GaitkitWarning`) when the decoder
+        stayed on one model longer than the longest training step.
+    """
+    n, steps, run, start = len(labels), 0, 0, 0
+    for t in range(1, n + 1):
+        if t == n or labels[t] != labels[start] or states[t] < states[t - 1]:
+            steps += 1
+            run = max(run, t - start)
+            start = t
+    longest = max((max(v) for v in (step_frames or {}).values() if v), default=None)
+    out = {"steps": steps, "frames": n, "longest_run_s": run / frame_rate,
+           "longest_training_step_s": None if longest is None else longest / frame_rate}
+    out["summary"] = (f"{steps} steps recognised in {n} frames; longest run on one model "
+                      f"{run / frame_rate:.1f} s")
+    if longest is not None and run > longest:
+        warnings.warn(f"{name}: the decoder stayed on one model for {run / frame_rate:.1f} s, "
+                      f"longer than the longest training step ({longest / frame_rate:.1f} s): "
+                      f"the decoded steps (and the legs) are likely wrong there",
+                      GaitkitWarning, stacklevel=2)
+    return out
+
+
 def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
                      labels_path=None, **options) -> dict:
     """``gaitkit reconstruct``: BVH in, full-body BVH out.
@@ -177,7 +222,9 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
     write_bvh(output_bvh, out)
     stats = {"input": os.fspath(input_bvh), "output": os.fspath(output_bvh),
              "options": rec.options, "delay_frames": rec.delay,
-             "timing": result.stats(rec.frame_rate)}
+             "timing": result.stats(rec.frame_rate),
+             "decode": decode_summary(result.labels, result.states, rec.frame_rate,
+                                      rec.step_frames, os.path.basename(os.fspath(input_bvh)))}
     if labels_path is not None:
         from gaitkit.htk.label import Label, Transcription, write_lab
         samp = int(rec.manifest["samp_period"])

@@ -31,6 +31,8 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write, read_text_or_none
+from gaitkit.htk.mmf import read_mmf
+from gaitkit.recipe.tune import choose_shrinkage
 from gaitkit.recipe.config import config_digest, load_config
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES"]
@@ -223,6 +225,23 @@ def _train_stats(corpus_dir, manifest, files):
             "std": np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)).tolist()}
 
 
+def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
+    """The mapping's shrinkage by leave-one-take-out (:mod:`gaitkit.recipe.tune`);
+    None where it cannot run (diagonal models, fewer than two training takes)."""
+    model_set = read_mmf([mmf_path])
+    n_train = sum(f["split"] == "train" for f in manifest["files"])
+    full = all(m.gaussian.is_full for h in model_set for st in h.states
+               for sm in st.streams for m in sm.mixtures)
+    if n_train < 2 or not full:
+        report["tune"] = "not run (needs full covariances and two training takes)"
+        return None
+    t0 = time.perf_counter()
+    tuning = choose_shrinkage(model_set, manifest, corpus_dir,
+                              train_mean=train_stats.get("mean"))
+    report["tune"] = round(time.perf_counter() - t0, 3)
+    return tuning
+
+
 def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=None) -> dict:
     """Train the step models of a prepared corpus (module doc for the layout).
 
@@ -372,10 +391,18 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     report["log_prob_per_frame"] = float(line.split("=")[-1].split()[0])
                 except ValueError:
                     pass
+    train_stats = _train_stats(corpus_dir, manifest, train)
+    manifest = dict(manifest)
+    tuning = _tune_stage(last, manifest, corpus_dir, train_stats, report)
+    if tuning is not None:
+        with atomic_write(j("tuning.json"), "w") as f:
+            json.dump(tuning, f, indent=1)
+        manifest["tuning"] = {k: tuning[k] for k in ("shrinkage", "input_deltas",
+                                                     "delay_frames", "error_deg")}
     with atomic_write(j("manifest.json"), "w") as f:
         json.dump(manifest, f, indent=1)
     with atomic_write(j("train_stats.json"), "w") as f:
-        json.dump(_train_stats(corpus_dir, manifest, train), f)
+        json.dump(train_stats, f)
     with atomic_write(j("recipe.json"), "w") as f:
         json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
                    "report": report}, f, indent=1)

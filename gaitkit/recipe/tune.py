@@ -1,0 +1,162 @@
+"""Recipe stage "tune": the mapping's shrinkage chosen by leave-one-take-out.
+
+The exact per-state regression ``S_yx S_xx^-1`` overfits when a state has
+a few hundred frames; how much to shrink it depends on the corpus.  For
+every training take in turn, each state's Gaussian (mean and full
+covariance) is re-estimated from the frames the trained models align to
+that state in the *other* training takes (the offline all-dimension
+Viterbi alignment; the alignment itself is kept, the models are not
+retrained), the held-out take is reconstructed with the default
+reconstructor at every candidate shrinkage, and its output error scored
+as the evaluation scores it (mean geodesic angle of the output joints,
+degrees).  The shrinkage of lowest mean error over the held-out takes is
+the choice.
+
+Only choices that add no delay are candidates by default: the input's
+central deltas need the next frame, so with ``allow_delay=True`` they are
+tried as well and the table says how many frames each row delays.
+
+The choice and the table go into the model folder (``tuning.json``, and
+the ``tuning`` entry of its ``manifest.json`` that the reconstructor reads).
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from gaitkit.decode.network import alternating
+from gaitkit.decode.viterbi import decode as viterbi_decode
+from gaitkit.errors import UsageError
+from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, State, Stream
+from gaitkit.htk.param import read_param
+from gaitkit.realtime.reconstructor import Reconstructor
+from gaitkit.recipe.evaluate import TakeScorer, take_style
+from gaitkit.synth.mapping import state_gaussian
+
+__all__ = ["SHRINKAGE_GRID", "choose_shrinkage", "fold_model_set"]
+
+#: Candidate shrinkages (x the input variances).
+SHRINKAGE_GRID = (0.0, 0.1, 0.3, 1.0, 3.0)
+
+
+def _alignments(model_set, manifest, takes):
+    """Per take, per frame the (model, state number) of the offline alignment."""
+    net = alternating(model_set, list(manifest.get("labels") or model_set.names))
+    out = []
+    for full in takes:
+        path = viterbi_decode(net, full).states
+        out.append([(str(net.state_model[j]), int(net.state_num[j])) for j in path])
+    return out
+
+
+def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
+    """The models with every state's Gaussian re-estimated without one take.
+
+    Parameters
+    ----------
+    model_set : ModelSet
+        Single-stream models (full covariance).
+    takes : list of ndarray, shape (T_i, vec_size)
+    alignments : list of list of (str, int)
+        Per take, per frame, the (model, HTK state number).
+    held_out : int
+        The take left out.
+    min_frames : int, optional
+        A state with fewer frames than this (default ``vec_size + 1``, a
+        full covariance's minimum) keeps its trained Gaussian.
+
+    Returns
+    -------
+    ModelSet
+    """
+    vec = model_set.options.vec_size
+    need = vec + 1 if min_frames is None else int(min_frames)
+    frames = {}
+    for k, (x, al) in enumerate(zip(takes, alignments)):
+        if k == held_out:
+            continue
+        for t, key in enumerate(al):
+            frames.setdefault(key, []).append(x[t])
+    hmms = {}
+    for hmm in model_set:
+        states = []
+        for i, state in enumerate(hmm.states):
+            rows = frames.get((hmm.name, i + 2), [])
+            g = state_gaussian(state)
+            if len(rows) >= need:
+                y = np.asarray(rows)
+                cov = np.cov(y, rowvar=False)
+                # the trained variance floor's share keeps it positive definite
+                cov += np.diag(1e-3 * np.diag(g.covariance()))
+                g = Gaussian.from_covariance(y.mean(axis=0), cov)
+            states.append(State([Stream([Mixture(1.0, g)])]))
+        hmms[hmm.name] = HMM(hmm.name, states, np.asarray(hmm.trans_mat))
+    return ModelSet(model_set.options, hmms)
+
+
+def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
+                     allow_delay=False, train_mean=None, progress=None) -> dict:
+    """Leave-one-take-out choice of the mapping's shrinkage (module doc).
+
+    Parameters
+    ----------
+    model_set : ModelSet
+    manifest : dict
+        The corpus manifest (its ``train`` takes are used).
+    corpus_dir : str or os.PathLike
+    grid : sequence of float
+    allow_delay : bool
+        Also try the input's central deltas (one frame of delay).
+    train_mean : array-like, optional
+        Training mean of every dimension (the decoder's calibration).
+    progress : callable, optional
+        ``progress(take_name)`` before each fold.
+
+    Returns
+    -------
+    dict
+        ``{"shrinkage": s, "input_deltas": bool, "delay_frames": int,
+        "error_deg": e, "table": [{"shrinkage", "input_deltas",
+        "delay_frames", "error_deg", "per_take"}...], "takes": [...]}``.
+    """
+    corpus_dir = os.fspath(corpus_dir)
+    files = [f for f in manifest["files"] if f["split"] == "train"]
+    if len(files) < 2:
+        raise UsageError(f"{corpus_dir}: leave-one-take-out needs two training takes or "
+                         f"more, the corpus has {len(files)}")
+    grid = [float(g) for g in grid]
+    if not grid or min(grid) < 0:
+        raise UsageError(f"the shrinkage grid must be numbers >= 0, got {grid!r}")
+    n_static = int(manifest["n_static"])
+    takes = [read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+             for f in files]
+    alignments = _alignments(model_set, manifest, takes)
+    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
+    candidates = [(s, False) for s in grid]
+    if allow_delay and int(manifest["vec_size"]) // n_static >= 2:
+        candidates += [(s, True) for s in grid]
+    errors = np.zeros((len(candidates), len(files)))
+    for k, f in enumerate(files):
+        if progress:
+            progress(f["name"])
+        fold = fold_model_set(model_set, takes, alignments, k)
+        others = [(g["name"], take_style(g["name"], g.get("style")), takes[i][:, :n_static])
+                  for i, g in enumerate(files) if i != k]
+        scorer = TakeScorer(manifest, others)
+        statics = takes[k][:, :n_static]
+        for c, (shrink, deltas) in enumerate(candidates):
+            rec = Reconstructor(fold, manifest, train_mean=train_mean, shrinkage=shrink,
+                                input_deltas=deltas)
+            outputs, _, _ = rec.replay(statics[:, in_static])
+            errors[c, k] = scorer.score(statics, outputs)["rot_deg"]
+    mean = errors.mean(axis=1)
+    best = int(np.argmin(mean))
+    table = [{"shrinkage": s, "input_deltas": d, "delay_frames": 1 if d else 0,
+              "error_deg": float(mean[c]), "per_take": [float(e) for e in errors[c]]}
+             for c, (s, d) in enumerate(candidates)]
+    return {"shrinkage": candidates[best][0], "input_deltas": candidates[best][1],
+            "delay_frames": 1 if candidates[best][1] else 0, "error_deg": float(mean[best]),
+            "criterion": "mean geodesic angle of the output joints (deg), "
+                         "leave one training take out",
+            "table": table, "takes": [f["name"] for f in files]}

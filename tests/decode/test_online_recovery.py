@@ -1,0 +1,105 @@
+"""The online decoder's recovery from a misleading start (issue 13).
+
+A worked example: two step models of three states over one dimension, L
+near +1 and R near -1, except that R's first state is broad (variance
+25): it is the only state that explains frames far from both (a posture
+no training take had).  The take opens with 2 s of such frames, then
+alternates L and R steps of 15 frames.  The paper's forward-only Viterbi
+keeps deciding R's broad state through the start and the first step
+after it; with the step-duration bounds and the re-synchronising decision
+path no decision run is longer than the longest step allowed, and the
+steps after the start are followed more closely.
+"""
+import numpy as np
+import pytest
+
+from gaitkit.decode.network import alternating
+from gaitkit.decode.online import OnlineDecoder
+from gaitkit.errors import GaitkitError
+from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
+
+STEP = 15                  # frames per step
+MISLEAD = 60               # 2 s at 30 fps
+
+
+def _model_set():
+    hmms = {}
+    for name, mean, first_var in (("L", 1.0, 0.05), ("R", -1.0, 25.0)):
+        states = []
+        for k in range(3):
+            var = first_var if k == 0 else 0.05
+            states.append(State([Stream([Mixture(1.0, Gaussian.diagonal(
+                np.array([mean]), np.array([var])))])]))
+        trans = np.zeros((5, 5))
+        trans[0, 1] = 1.0
+        for i in range(1, 4):
+            trans[i, i], trans[i, i + 1] = 0.8, 0.2
+        hmms[name] = HMM(name, states, trans)
+    return ModelSet(Options(1, parm_kind="USER", cov_kind="DIAGC"), hmms)
+
+
+def _take(seed=7):
+    """(frames (T, 1), true model per frame; '' over the misleading start)."""
+    rng = np.random.default_rng(seed)                  # seed 7, said so
+    x = [np.full(MISLEAD, 6.0)]
+    truth = [""] * MISLEAD
+    for k in range(8):
+        name = "LR"[k % 2]
+        x.append(np.full(STEP, 1.0 if name == "L" else -1.0))
+        truth += [name] * STEP
+    x = np.concatenate(x) + rng.normal(scale=0.6, size=MISLEAD + 8 * STEP)
+    return x[:, None], np.array(truth)
+
+
+def _decided_models(decoder, x):
+    net = decoder.network
+    return np.array([str(net.state_model[j]) for j in decoder.viterbi_states(x)])
+
+
+def _longest_run(models):
+    run = best = 1
+    for a, b in zip(models[:-1], models[1:]):
+        run = run + 1 if a == b else 1
+        best = max(best, run)
+    return best
+
+
+def test_plain_forward_viterbi_stays_on_the_broad_state():
+    net = alternating(_model_set(), ["L", "R"])
+    x, truth = _take()
+    models = _decided_models(OnlineDecoder(net), x)
+    # through the misleading start and the whole first L step after it
+    assert _longest_run(models) > MISLEAD + STEP
+    assert np.all(models[MISLEAD:MISLEAD + STEP] == "R")
+
+
+def test_bounded_decision_path_cannot_lock_up():
+    net = alternating(_model_set(), ["L", "R"])
+    x, truth = _take()
+    dec = OnlineDecoder(net, durations={"L": (9, 20), "R": (9, 20)}, resync=3.0)
+    models = _decided_models(dec, x)
+    assert _longest_run(models) <= 20
+    # it follows the steps after the start better than the plain decoder
+    plain = _decided_models(OnlineDecoder(net), x)
+    after = slice(MISLEAD + STEP, None)
+    assert np.mean(models[after] == truth[after]) > np.mean(plain[after] == truth[after])
+
+
+def test_pushed_decisions_equal_the_batched_ones_with_recovery():
+    net = alternating(_model_set(), ["L", "R"])
+    x, _ = _take()
+    dec = OnlineDecoder(net, durations={"L": (9, 20), "R": (9, 20)}, resync=3.0)
+    fast = dec.viterbi_states(x)
+    np.testing.assert_array_equal(fast, [dec.push(row).index for row in x])
+
+
+def test_bad_recovery_options_are_errors():
+    net = alternating(_model_set(), ["L", "R"])
+    with pytest.raises(GaitkitError, match="1 <= min <= max"):
+        OnlineDecoder(net, durations={"L": (5, 2)})
+    with pytest.raises(GaitkitError, match="does not use"):
+        OnlineDecoder(net, durations={"X": (1, 2)})
+    with pytest.raises(GaitkitError, match="resync applies to the 'viterbi' strategy"):
+        OnlineDecoder(net, strategy="filter", resync=1.0)
+    with pytest.raises(GaitkitError, match="margin >= 0"):
+        OnlineDecoder(net, resync=-1.0)

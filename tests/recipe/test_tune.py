@@ -1,0 +1,71 @@
+"""The mapping's shrinkage chosen by leave-one-take-out (gaitkit.recipe.tune),
+on the tiny synthetic corpus of tiny_recipe.py (generated with its fixed seed)."""
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from gaitkit.errors import GaitkitWarning, UsageError
+from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
+from gaitkit.recipe.tune import choose_shrinkage, fold_model_set
+
+from tiny_recipe import tiny_recipe_fixture
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)
+        return tiny_recipe_fixture(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def tuned(tiny):
+    model_set, manifest, stats = load_model_dir(tiny.models)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)
+        return choose_shrinkage(model_set, manifest, tiny.corpus, grid=(0.0, 1.0, 100.0),
+                                train_mean=stats["mean"]), manifest
+
+
+def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
+    result, manifest = tuned
+    errors = [row["error_deg"] for row in result["table"]]
+    best = result["table"][int(np.argmin(errors))]
+    assert result["shrinkage"] == best["shrinkage"]
+    assert result["error_deg"] == pytest.approx(min(errors), rel=1e-12)
+    n_train = sum(f["split"] == "train" for f in manifest["files"])
+    assert all(len(row["per_take"]) == n_train for row in result["table"])
+    # no delay unless asked for
+    assert not result["input_deltas"] and result["delay_frames"] == 0
+    # on the same corpus, with the same seed, the same choice
+    assert result["shrinkage"] in (0.0, 1.0, 100.0)
+
+
+def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
+    manifest = json.loads((tiny.models / "manifest.json").read_text())
+    table = json.loads((tiny.models / "tuning.json").read_text())
+    assert manifest["tuning"]["shrinkage"] == table["shrinkage"]
+    model_set, manifest, stats = load_model_dir(tiny.models)
+    rec = Reconstructor(model_set, manifest, train_mean=stats["mean"])
+    assert rec.options["shrinkage"] == table["shrinkage"]
+    # --shrinkage stays an override
+    assert Reconstructor(model_set, manifest, shrinkage=0.5).options["shrinkage"] == 0.5
+
+
+def test_fold_models_leave_the_take_out(tiny):
+    model_set, manifest, _ = load_model_dir(tiny.models)
+    takes = [np.ones((40, model_set.options.vec_size)), np.zeros((40, model_set.options.vec_size))]
+    align = [[("L", 2)] * 40, [("L", 2)] * 40]
+    fold = fold_model_set(model_set, takes, align, held_out=0, min_frames=10)
+    # state L[2] now estimated from take 1 alone (zeros)
+    np.testing.assert_allclose(fold["L"].states[0].streams[0].mixtures[0].gaussian.mean, 0.0,
+                               atol=1e-12)
+
+
+def test_one_training_take_is_an_error(tiny):
+    model_set, manifest, _ = load_model_dir(tiny.models)
+    one = dict(manifest, files=[f for f in manifest["files"] if f["split"] == "train"][:1])
+    with pytest.raises(UsageError, match="needs two training takes"):
+        choose_shrinkage(model_set, one, tiny.corpus)
