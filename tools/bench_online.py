@@ -24,9 +24,16 @@ Parts:
     (3 HERest iterations), input mask = head, torso and arms (the corpus
     manifest's input mask).  Skipped when the data or the tools are absent.
 
+(c) with ``--model-dir M --corpus C`` (e.g. the folders of
+    ``python tools/evaluate_bandai.py --both-splits``): the reconstructor's
+    default decoder against the paper's, per test take, with the per-frame
+    time and the memory after 100,000 frames.
+
 Run from the project root::
 
     python tools/bench_online.py [--part a|b|all] [--cov diag|full|both] [--repeat N]
+    python tools/bench_online.py --model-dir out/bandai/split-002-001/models \\
+        --corpus out/bandai/split-002-001/corpus
 """
 from __future__ import annotations
 
@@ -275,12 +282,105 @@ def _train(corpus, cov, n, kind):
     return d / "hmm3" / "hmmdefs", "hmm3"
 
 
+def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
+    """The recipe's decoder against the paper's on a trained model folder.
+
+    Per test take: steps decided against the automatic labels, HResults
+    %Corr / %Acc, frame agreement of (model, state) with the offline
+    all-dimension alignment, for the reconstructor's default decoder
+    (calibrated statics and causal differences, step-duration bounds,
+    re-synchronising decision path) and the paper's (input statics, best
+    partial path).  Then the per-frame push time of each and the memory
+    of the default decoder after 1,000 and `memory_frames` frames.
+    """
+    import os
+    import tracemalloc
+
+    from gaitkit.decode.results import Scorer
+    from gaitkit.decode.viterbi import decode
+    from gaitkit.htk.param import read_param
+    from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir, phase_features
+
+    model_set, manifest, stats = load_model_dir(model_dir)
+    rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"))
+    paper = Reconstructor(model_set, manifest, decoder_input="mapping", resync=None,
+                          step_bounds=False)
+    net = rec.decoder.network
+    in_static = rec.in_static
+    n_static = int(manifest["n_static"])
+    print(f"\n(c) {model_dir}: {len(model_set)} models, {net.n_states} network states; "
+          f"default decoder observes {rec.decoder.n_dims} dims (bounds "
+          f"{rec.decoder.durations}, resync {rec.options['resync']} per dim), the paper's "
+          f"{paper.decoder.n_dims}")
+    head = (f"  {'take':34s} {'steps':>5s} | {'default':>7s} {'%Corr':>6s} {'%Acc':>6s} "
+            f"{'agree':>6s} | {'paper':>7s} {'%Corr':>6s} {'%Acc':>6s} {'agree':>6s}")
+    print(head)
+    totals = {k: Scorer(list(manifest["labels"])) for k in ("default", "paper")}
+    agree = {"default": [], "paper": []}
+    times = {"default": [], "paper": []}
+    frames_all = []
+    for f in manifest["files"]:
+        if f["split"] != "test":
+            continue
+        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+        ref_states = decode(net, data).states
+        x = data[:, in_static]
+        ref = [lab for _, _, lab in f["steps"]]
+        cells = []
+        for key, r in (("default", rec), ("paper", paper)):
+            obs = phase_features(r._phase_calibration.apply_all(x)) if key == "default" \
+                else data[:, :n_static][:, in_static]
+            dec = r.decoder
+            for _ in range(repeat):
+                dec.reset()
+                out = []
+                for v in obs:
+                    t0 = time.perf_counter_ns()
+                    out.append(dec.push(v))
+                    times[key].append(time.perf_counter_ns() - t0)
+            idx = np.array([d.index for d in out])
+            steps = steps_of([d.label for d in out], [d.state for d in out])
+            c = Scorer(list(manifest["labels"])).add(f["name"], ref, steps)
+            totals[key].add(f["name"], ref, steps)
+            agree[key].append(idx == ref_states)
+            cells.append(f"{len(steps):7d} {c.percent_correct():6.1f} {c.percent_accuracy():6.1f} "
+                         f"{100 * np.mean(idx == ref_states):5.1f}%")
+        frames_all.append(phase_features(x))
+        print(f"  {f['name']:34s} {len(ref):5d} | {cells[0]} | {cells[1]}")
+    for key in ("default", "paper"):
+        t = totals[key].totals
+        us = np.array(times[key]) / 1000.0
+        print(f"  {key:8s}: %Corr {t.percent_correct():.1f}, %Acc {t.percent_accuracy():.1f}, "
+              f"frames = offline all-dims {100 * np.concatenate(agree[key]).mean():.1f}%; "
+              f"push median {np.median(us):.1f} us, p99 {np.percentile(us, 99):.1f} us "
+              f"({100 * np.median(us) / 33333:.2f}% of a 33 ms frame)")
+    stream = np.concatenate(frames_all)
+    dec = rec.decoder
+    dec.reset()
+    tracemalloc.start()
+    for k in range(memory_frames):
+        dec.push(stream[k % len(stream)])
+        if k + 1 == 1000:
+            at_1000 = tracemalloc.get_traced_memory()[0]
+    at_end = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    print(f"  memory of the default decoder: {at_end - at_1000:+d} bytes after {memory_frames} "
+          f"frames against 1,000 (tracemalloc)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--part", choices=("a", "b", "all"), default="all")
     ap.add_argument("--cov", choices=("diag", "full", "both"), default="both")
     ap.add_argument("--repeat", type=int, default=3, help="passes over each take for timing")
+    ap.add_argument("--model-dir", help="(c): a gaitkit train folder (e.g. the Bandai recipe's)")
+    ap.add_argument("--corpus", help="(c): its corpus folder")
     args = ap.parse_args(argv)
+    if args.model_dir:
+        if not args.corpus:
+            ap.error("--model-dir needs --corpus")
+        part_c(args.model_dir, args.corpus, args.repeat)
+        return
     covs = ("diag", "full") if args.cov == "both" else (args.cov,)
     if args.part in ("a", "all"):
         part_a(covs, args.repeat)

@@ -74,7 +74,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_DATA = os.path.join(ROOT, "..", "shared", "data", "bandai-walk")
 DEFAULT_RECIPE = os.path.join(ROOT, "recipes", "gait-reconstruction", "bandai.toml")
 #: rows of the leave-one-style-out summary that the issue asks for first
-MAIN_ROWS = ("mapping P20 C1 F0 (paper)", "no mapping (state means)")
+MAIN_ROWS = ("recipe defaults", "mapping P20 C1 F0 (paper)", "no mapping (state means)")
 
 
 def log(msg):
@@ -191,8 +191,7 @@ def _print_warnings(seen):
 #: and GMR baselines are added by the evaluation
 BOTH_CONDITIONS = (
     ("recipe defaults", {}),
-    ("paper (exact mapping, plain forward Viterbi)",
-     {"shrinkage": 0.0, "decoder_input": "mapping", "resync": None, "step_bounds": False}),
+    ("paper (exact mapping, plain forward Viterbi)", E.PAPER),
     ("no mapping (state means)", {"mapping": False}),
 )
 SPLITS = (("train 001 / test 002", "*_002", "split-001-002"),

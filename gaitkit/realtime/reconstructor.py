@@ -296,6 +296,11 @@ class Reconstructor:
         default; also any negative value, the recipe's "auto") takes the
         model folder's choice, made by leave-one-take-out cross-validation
         in ``gaitkit train`` (the manifest's ``tuning``; 0 without one).
+    causal_deltas : bool or None
+        Give the mapping the input's causal first differences as its delta
+        features (:func:`phase_features`; no delay), in place of the
+        central deltas of `input_deltas` (one frame of delay).  None (the
+        default): the model folder's cross-validated choice.
     decoder_input : {"phase", "mapping"}
         What the online decoder observes.  ``"phase"`` (default): the input
         statics, offset-calibrated over their first
@@ -328,7 +333,8 @@ class Reconstructor:
                  future=0, mapping=True, engine="window", covariance="diag",
                  input_deltas=False, calibration="none", calibration_seconds=2.0,
                  train_mean=None, network="alternating", assignment="hard", shrinkage=None,
-                 decoder_input="phase", resync=DEFAULT_RESYNC, step_bounds=True):
+                 decoder_input="phase", resync=DEFAULT_RESYNC, step_bounds=True,
+                 causal_deltas=None):
         if engine not in ENGINES:
             raise UsageError(f"unknown engine {engine!r} (choose {', '.join(ENGINES)})")
         if assignment not in ASSIGNMENTS:
@@ -345,6 +351,13 @@ class Reconstructor:
         if isinstance(shrinkage, bool) or not (isinstance(shrinkage, (int, float))
                                                and shrinkage >= 0):
             raise UsageError(f"shrinkage must be a number >= 0, got {shrinkage!r}")
+        if causal_deltas is None:
+            # the model folder's cross-validated choice; never with central deltas
+            causal_deltas = (manifest.get("tuning") or {}).get("input_deltas") == "causal" \
+                and not input_deltas
+        if causal_deltas and input_deltas:
+            raise UsageError("causal_deltas and input_deltas are two ways of giving the "
+                             "mapping the input's deltas: choose one")
         if decoder_input not in DECODER_INPUTS:
             raise UsageError(f"unknown decoder input {decoder_input!r} "
                              f"(choose {', '.join(DECODER_INPUTS)})")
@@ -358,7 +371,7 @@ class Reconstructor:
                             assignment=assignment, shrinkage=float(shrinkage),
                             decoder_input=decoder_input,
                             resync=None if resync is None else float(resync),
-                            step_bounds=bool(step_bounds))
+                            step_bounds=bool(step_bounds), causal_deltas=bool(causal_deltas))
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -376,10 +389,11 @@ class Reconstructor:
         self.output_names = [columns[i] for i in out_static]
         self.input_dim, self.output_dim = in_static.size, out_static.size
         self.frame_rate = float(manifest["frame_rate"])
-        if input_deltas and n_windows < 2:
+        if (input_deltas or causal_deltas) and n_windows < 2:
             raise UsageError("input deltas asked for, but the corpus has no deltas")
+        self._causal = bool(causal_deltas)
         windows = corpus_windows(manifest)
-        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas else 1)
+        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas or causal_deltas else 1)
         y_dims = stacked_dims(out_static, n_static, n_windows)
         self.x_dims, self.y_dims = x_dims, y_dims
         # network, decoder
@@ -447,7 +461,8 @@ class Reconstructor:
         # clamped at the take's start (as HCopy does), `right` frames late
         self._delta_win = windows[1] if input_deltas else None
         self._in_delay = windows[1].right if input_deltas else 0
-        self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else 1
+        self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else \
+            2 if self._causal else 1
         self.delay = self._in_delay + int(lag) + int(future)
         self.reset()
 
@@ -508,6 +523,8 @@ class Reconstructor:
         last), so it is complete ``right`` frames later.
         """
         raw = self._raw
+        if self._causal:
+            return [(newest, np.concatenate([raw[-1], raw[-1] - raw[0]]))]
         if self._delta_win is None:
             return [(newest, raw[-1])]
         win = self._delta_win
@@ -650,7 +667,9 @@ class Reconstructor:
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
-        if self._delta_win is None:
+        if self._causal:
+            obs = phase_features(raw)
+        elif self._delta_win is None:
             obs = raw
         else:
             win = self._delta_win

@@ -40,30 +40,39 @@ from gaitkit.recipe.metrics import geodesic_angle, jerk_ratio, position_error
 from gaitkit.recipe.reconstruct import replay_features
 from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
 
-__all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "TakeScorer", "reconstructor_row",
+__all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "PAPER", "TakeScorer", "reconstructor_row",
            "regression_row", "evaluate", "format_table", "take_style", "load_takes"]
 
-#: (name, reconstructor options) -- the rows of the issue's table.
+#: The paper's set-up: the exact regression, the decoder on the mapping's
+#: input deciding the best partial path, no step-duration bounds.
+PAPER = {"shrinkage": 0.0, "causal_deltas": False, "decoder_input": "mapping",
+         "resync": None, "step_bounds": False}
+
+#: (name, reconstructor options) -- the rows of the issue's table: the
+#: recipe's defaults (no options: the decoder's recovery, the model folder's
+#: cross-validated mapping), then the paper's set-up and its variations.
 DEFAULT_CONDITIONS = (
-    ("mapping P20 C1 F0 (paper)", {}),
+    ("recipe defaults", {}),
+    ("mapping P20 C1 F0 (paper)", PAPER),
     ("no mapping (state means)", {"mapping": False}),
-    ("mapping F2", {"future": 2}),
-    ("mapping F5", {"future": 5}),
-    ("mapping P5", {"past": 5}),
-    ("mapping P10", {"past": 10}),
-    ("mapping P40", {"past": 40}),
-    ("mapping full-cov MLPG", {"covariance": "full"}),
-    ("mapping recursive engine", {"engine": "recursive"}),
-    ("mapping input statics+deltas", {"input_deltas": True}),
-    ("mapping soft state assignment", {"assignment": "soft"}),
-    ("mapping shrinkage 1", {"shrinkage": 1.0}),
-    ("mapping shrinkage 1 + input deltas", {"shrinkage": 1.0, "input_deltas": True}),
+    ("mapping F2", dict(PAPER, future=2)),
+    ("mapping F5", dict(PAPER, future=5)),
+    ("mapping P5", dict(PAPER, past=5)),
+    ("mapping P10", dict(PAPER, past=10)),
+    ("mapping P40", dict(PAPER, past=40)),
+    ("mapping full-cov MLPG", dict(PAPER, covariance="full")),
+    ("mapping recursive engine", dict(PAPER, engine="recursive")),
+    ("mapping input statics+deltas", dict(PAPER, input_deltas=True)),
+    ("mapping soft state assignment", dict(PAPER, assignment="soft")),
+    ("mapping shrinkage 1", dict(PAPER, shrinkage=1.0)),
+    ("mapping shrinkage 1 + input deltas", dict(PAPER, shrinkage=1.0, input_deltas=True)),
 )
 
 #: The rows of ``gaitkit demo`` and ``gaitkit evaluate --quick``: the
 #: full-covariance MLPG row (a dense solve per frame) is left out.
 QUICK_CONDITIONS = tuple(c for c in DEFAULT_CONDITIONS
-                         if c[0] in ("mapping P20 C1 F0 (paper)", "no mapping (state means)",
+                         if c[0] in ("recipe defaults", "mapping P20 C1 F0 (paper)",
+                                     "no mapping (state means)",
                                      "mapping F2", "mapping P5", "mapping recursive engine",
                                      "mapping input statics+deltas",
                                      "mapping soft state assignment",

@@ -12,9 +12,11 @@ as the evaluation scores it (mean geodesic angle of the output joints,
 degrees).  The shrinkage of lowest mean error over the held-out takes is
 the choice.
 
-Only choices that add no delay are candidates by default: the input's
-central deltas need the next frame, so with ``allow_delay=True`` they are
-tried as well and the table says how many frames each row delays.
+Each shrinkage is tried with the input statics alone and with their
+causal first differences as the input deltas (no delay).  Only choices
+that add no delay are candidates by default: the input's central deltas
+need the next frame, so with ``allow_delay=True`` they are tried as well
+and the table says how many frames each row delays.
 
 The choice and the table go into the model folder (``tuning.json``, and
 the ``tuning`` entry of its ``manifest.json`` that the reconstructor reads).
@@ -116,7 +118,9 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     Returns
     -------
     dict
-        ``{"shrinkage": s, "input_deltas": bool, "delay_frames": int,
+        ``{"shrinkage": s, "input_deltas": False, "causal" (the input's
+        causal first differences, no delay) or True (central deltas, one
+        frame of delay), "delay_frames": int,
         "error_deg": e, "table": [{"shrinkage", "input_deltas",
         "delay_frames", "error_deg", "per_take"}...], "takes": [...]}``.
     """
@@ -134,8 +138,10 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     alignments = _alignments(model_set, manifest, takes)
     in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
     candidates = [(s, False) for s in grid]
-    if allow_delay and int(manifest["vec_size"]) // n_static >= 2:
-        candidates += [(s, True) for s in grid]
+    if int(manifest["vec_size"]) // n_static >= 2:
+        candidates += [(s, "causal") for s in grid]
+        if allow_delay:
+            candidates += [(s, True) for s in grid]
     errors = np.zeros((len(candidates), len(files)))
     for k, f in enumerate(files):
         if progress:
@@ -147,16 +153,18 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
         statics = takes[k][:, :n_static]
         for c, (shrink, deltas) in enumerate(candidates):
             rec = Reconstructor(fold, manifest, train_mean=train_mean, shrinkage=shrink,
-                                input_deltas=deltas)
+                                input_deltas=deltas is True,
+                                causal_deltas=deltas == "causal")
             outputs, _, _ = rec.replay(statics[:, in_static])
             errors[c, k] = scorer.score(statics, outputs)["rot_deg"]
     mean = errors.mean(axis=1)
     best = int(np.argmin(mean))
-    table = [{"shrinkage": s, "input_deltas": d, "delay_frames": 1 if d else 0,
+    table = [{"shrinkage": s, "input_deltas": d, "delay_frames": 1 if d is True else 0,
               "error_deg": float(mean[c]), "per_take": [float(e) for e in errors[c]]}
              for c, (s, d) in enumerate(candidates)]
     return {"shrinkage": candidates[best][0], "input_deltas": candidates[best][1],
-            "delay_frames": 1 if candidates[best][1] else 0, "error_deg": float(mean[best]),
+            "delay_frames": 1 if candidates[best][1] is True else 0,
+            "error_deg": float(mean[best]),
             "criterion": "mean geodesic angle of the output joints (deg), "
                          "leave one training take out",
             "table": table, "takes": [f["name"] for f in files]}

@@ -152,7 +152,7 @@ def test_reset_makes_a_rerun_identical(loaded, tiny_model, take):
 @pytest.mark.parametrize("covariance", ["diag", "full"])
 def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
     T = len(take)
-    rec = make(loaded, past=T, future=T, covariance=covariance)
+    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas=False)
     values, frames = rec.run(take)
     idx = [rec.mapping.index(f.label, f.state) for f in frames]
     means, precisions = rec.mapping.map_sequence(idx, take)
@@ -175,7 +175,7 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
     values2, frames2 = rec.run(nudged)
     assert [(f.label, f.state) for f in frames2] == [(f.label, f.state) for f in frames]
     np.testing.assert_array_equal(values2, values)
-    mapped = make(loaded, past=T, future=T)
+    mapped = make(loaded, past=T, future=T, causal_deltas=False)
     m1, f1 = mapped.run(take)
     m2, f2 = mapped.run(nudged)
     assert [(f.label, f.state) for f in f1] == [(f.label, f.state) for f in f2]
@@ -315,3 +315,16 @@ def test_reset_after_flush_starts_a_new_take(loaded, take):
     assert rec.flush() == []
     rec.reset()
     assert [f.index for f in rec.push(take[5])] == [0]
+
+
+def test_causal_deltas_add_no_delay_and_central_ones_the_window_reach(loaded):
+    assert make(loaded, causal_deltas=True).delay == 0
+    central = make(loaded, input_deltas=True)
+    assert central.delay == corpus_windows(loaded[1])[1].right > 0
+    with pytest.raises(UsageError, match="choose one"):
+        make(loaded, causal_deltas=True, input_deltas=True)
+
+
+def test_decoder_options_are_checked(loaded):
+    with pytest.raises(UsageError, match="unknown decoder input"):
+        make(loaded, decoder_input="legs")

@@ -14,7 +14,11 @@ from test_reconstructor import loaded, make, take, tiny_model  # noqa: F401  (fi
 SEED = 20261213
 
 OPTIONS = [
-    pytest.param({}, id="paper"),
+    pytest.param({}, id="defaults"),
+    pytest.param({"decoder_input": "mapping", "resync": None, "step_bounds": False,
+                  "shrinkage": 0.0, "causal_deltas": False}, id="paper"),
+    pytest.param({"causal_deltas": True, "shrinkage": 1.0}, id="causal deltas"),
+    pytest.param({"causal_deltas": True, "calibration": "offset"}, id="causal+offset"),
     pytest.param({"past": 5, "current": 3, "future": 2}, id="P5-C3-F2"),
     pytest.param({"past": 0}, id="P0"),
     pytest.param({"strategy": "fixed-lag", "lag": 2}, id="fixed-lag"),
