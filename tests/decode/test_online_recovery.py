@@ -4,11 +4,12 @@ A worked example: two step models of three states over one dimension, L
 near +1 and R near -1, except that R's first state is broad (variance
 25): it is the only state that explains frames far from both (a posture
 no training take had).  The take opens with 2 s of such frames, then
-alternates L and R steps of 15 frames.  The paper's forward-only Viterbi
-keeps deciding R's broad state through the start and the first step
-after it; with the step-duration bounds and the re-synchronising decision
-path no decision run is longer than the longest step allowed, and the
-steps after the start are followed more closely.
+alternates L and R steps of 15 frames.  With noisy steps (sd 0.6) the
+paper's forward-only Viterbi keeps deciding R's broad state through the
+start and the first step after it; with the step-duration bounds and the
+re-synchronising decision path no decision run is longer than the longest
+step allowed.  With clearer steps (sd 0.3) the recovering decoder is
+right at every frame from the second step after the start on.
 """
 import numpy as np
 import pytest
@@ -38,7 +39,7 @@ def _model_set():
     return ModelSet(Options(1, parm_kind="USER", cov_kind="DIAGC"), hmms)
 
 
-def _take(seed=7):
+def _take(seed=7, noise=0.6):
     """(frames (T, 1), true model per frame; '' over the misleading start)."""
     rng = np.random.default_rng(seed)                  # seed 7, said so
     x = [np.full(MISLEAD, 6.0)]
@@ -47,7 +48,7 @@ def _take(seed=7):
         name = "LR"[k % 2]
         x.append(np.full(STEP, 1.0 if name == "L" else -1.0))
         truth += [name] * STEP
-    x = np.concatenate(x) + rng.normal(scale=0.6, size=MISLEAD + 8 * STEP)
+    x = np.concatenate(x) + rng.normal(scale=noise, size=MISLEAD + 8 * STEP)
     return x[:, None], np.array(truth)
 
 
@@ -83,6 +84,17 @@ def test_bounded_decision_path_cannot_lock_up():
     plain = _decided_models(OnlineDecoder(net), x)
     after = slice(MISLEAD + STEP, None)
     assert np.mean(models[after] == truth[after]) > np.mean(plain[after] == truth[after])
+
+
+@pytest.mark.parametrize("seed", [7, 1])
+def test_recovered_within_one_step(seed):
+    # less noise: the steps are clear once the misleading start is over
+    net = alternating(_model_set(), ["L", "R"])
+    x, truth = _take(seed, noise=0.3)
+    dec = OnlineDecoder(net, durations={"L": (9, 20), "R": (9, 20)}, resync=3.0)
+    models = _decided_models(dec, x)
+    wrong = np.flatnonzero(models[MISLEAD:] != truth[MISLEAD:])
+    assert wrong.size and wrong.max() < STEP          # misled, then right from step 2 on
 
 
 def test_pushed_decisions_equal_the_batched_ones_with_recovery():
