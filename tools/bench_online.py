@@ -300,11 +300,11 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     from gaitkit.decode.viterbi import decode
     from gaitkit.htk.param import read_param
     from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir, phase_features
+    from gaitkit.recipe.evaluate import PAPER
 
     model_set, manifest, stats = load_model_dir(model_dir)
     rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"))
-    paper = Reconstructor(model_set, manifest, decoder_input="mapping", resync=None,
-                          step_bounds=False)
+    paper = Reconstructor(model_set, manifest, **PAPER)
     net = rec.decoder.network
     in_static = rec.in_static
     n_static = int(manifest["n_static"])

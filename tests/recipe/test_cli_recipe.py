@@ -257,14 +257,15 @@ def test_evaluate_quick_writes_json_and_text(tiny, tmp_path):
 
 
 def test_evaluate_takes_the_recipes_synthesis_settings(tiny, tmp_path):
-    # with mapping off in the recipe, the "paper" row is the state means too
+    # with mapping off in the recipe, the "recipe defaults" row is the state
+    # means too (the paper row decodes with the paper's decoder)
     recipe = write_recipe(tmp_path / "r.toml", "[synthesis]\nmapping = false\n"
                                                "[evaluate]\nbaselines = false\n")
     js = tmp_path / "e.json"
     ok(run("-q", "evaluate", tiny.corpus, tiny.models, "--quick", "--config", recipe,
            "--json", js))
     rows = {r["condition"]: r for r in json.loads(js.read_text())["rows"]}
-    assert rows["mapping P20 C1 F0 (paper)"]["rot_deg"] == \
+    assert rows["recipe defaults"]["rot_deg"] == \
         pytest.approx(rows["no mapping (state means)"]["rot_deg"], rel=1e-12)
     assert not any("baseline" in name for name in rows)
 
