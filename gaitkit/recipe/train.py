@@ -32,7 +32,7 @@ import numpy as np
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.htk.mmf import read_mmf
-from gaitkit.recipe.tune import choose_shrinkage
+from gaitkit.recipe.tune import SHRINKAGE_GRID, choose_shrinkage
 from gaitkit.recipe.config import config_digest, load_config
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES"]
@@ -393,10 +393,18 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     pass
     train_stats = _train_stats(corpus_dir, manifest, train)
     manifest = dict(manifest)
-    tuning = _tune_stage(last, manifest, corpus_dir, train_stats, report)
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [last] + params)
+    if stages.done("tune", tune_key, [j("tuning.json")]):
+        with open(j("tuning.json"), encoding="utf-8") as f:
+            tuning = json.load(f)
+        report["tune"] = "skipped"
+    else:
+        tuning = _tune_stage(last, manifest, corpus_dir, train_stats, report)
+        if tuning is not None:
+            with atomic_write(j("tuning.json"), "w") as f:
+                json.dump(tuning, f, indent=1)
+            stages.mark("tune", tune_key, report["tune"])
     if tuning is not None:
-        with atomic_write(j("tuning.json"), "w") as f:
-            json.dump(tuning, f, indent=1)
         manifest["tuning"] = {k: tuning[k] for k in ("shrinkage", "input_deltas",
                                                      "delay_frames", "error_deg")}
     with atomic_write(j("manifest.json"), "w") as f:

@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.htk.label import read_lab, read_mlf
@@ -41,7 +42,11 @@ def test_train_writes_the_model_folder(tiny):
     assert model_set.options.cov_kind == "FULLC"
     assert all(len(model_set[n].states) == 5 for n in ("L", "R"))
     assert (m / "models.list").read_text().split() == ["L", "R"]
-    assert json.loads((m / "manifest.json").read_text()) == tiny.manifest
+    written = json.loads((m / "manifest.json").read_text())
+    # the corpus manifest, and the mapping's leave-one-take-out choice
+    assert {k: v for k, v in written.items() if k != "tuning"} == tiny.manifest
+    assert written["tuning"] == {k: json.loads((m / "tuning.json").read_text())[k]
+                                 for k in written["tuning"]}
     stats = json.loads((m / "train_stats.json").read_text())
     n_train = sum(read_param(tiny.param(n)).header.n_samples for n in tiny.takes("train"))
     assert stats["frames"] == n_train
@@ -232,7 +237,13 @@ def test_reconstruct_file_keeps_the_take_and_changes_only_the_output_joints(tiny
     changed = _channel_columns(a.skeleton, OUTPUT_JOINTS)
     diff = np.abs(b.values[:, changed] - a.values[:, changed]).max(axis=0)
     assert np.all(diff > 1e-3), "every output channel is synthesised"
-    assert np.abs(b.values[:, changed] - a.values[:, changed]).mean() < 30.0
+    # near the real ones as rotations (Euler triples may take the other
+    # equivalent branch, so the angle between the rotations is compared)
+    ra, rb = a.pose().rotations, b.pose().rotations
+    angle = [np.degrees((Rotation.from_matrix(ra[:, k]).inv()
+                         * Rotation.from_matrix(rb[:, k])).magnitude())
+             for k in (a.skeleton.index(j) for j in OUTPUT_JOINTS)]
+    assert np.mean(angle) < 30.0
     saved = json.loads(stats_path.read_text())
     assert saved == json.loads(json.dumps(stats))
     timing = saved["timing"]
@@ -296,11 +307,13 @@ def test_evaluate_rows_and_table(tiny, tmp_path):
 
 
 def test_mapping_beats_state_means_on_the_test_takes(tiny):
-    result = evaluate(tiny.corpus, tiny.models, conditions=QUICK_CONDITIONS[:2],
-                      baselines=False)
-    mapped, means = result["rows"]
-    assert mapped["condition"].startswith("mapping") and means["condition"].startswith("no map")
-    assert mapped["rot_deg"] < means["rot_deg"]
+    conditions = [c for c in QUICK_CONDITIONS
+                  if c[0] in ("recipe defaults", "mapping P20 C1 F0 (paper)",
+                              "no mapping (state means)")]
+    result = evaluate(tiny.corpus, tiny.models, conditions=conditions, baselines=False)
+    defaults, paper, means = result["rows"]
+    assert means["condition"].startswith("no map")
+    assert defaults["rot_deg"] < means["rot_deg"] and paper["rot_deg"] < means["rot_deg"]
 
 
 def test_evaluate_without_test_takes(tiny, tmp_path):

@@ -8,9 +8,10 @@ import pytest
 
 from gaitkit.errors import GaitkitWarning, UsageError
 from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
+from gaitkit.recipe.train import train_models
 from gaitkit.recipe.tune import choose_shrinkage, fold_model_set
 
-from tiny_recipe import tiny_recipe_fixture
+from tiny_recipe import train_config, tiny_recipe_fixture
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +38,14 @@ def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
     assert result["error_deg"] == pytest.approx(min(errors), rel=1e-12)
     n_train = sum(f["split"] == "train" for f in manifest["files"])
     assert all(len(row["per_take"]) == n_train for row in result["table"])
-    # no delay unless asked for
-    assert not result["input_deltas"] and result["delay_frames"] == 0
-    # on the same corpus, with the same seed, the same choice
-    assert result["shrinkage"] in (0.0, 1.0, 100.0)
+    # statics alone and with their causal differences; no delay unless asked for
+    assert {row["input_deltas"] for row in result["table"]} == {False, "causal"}
+    assert result["delay_frames"] == 0 and result["input_deltas"] in (False, "causal")
+    # the tiny walker corpus (the synthetic walker's seed 0): the exact
+    # regression with the causal differences; heavy shrinkage is worse
+    assert (result["shrinkage"], result["input_deltas"]) == (0.0, "causal")
+    by = {(row["shrinkage"], row["input_deltas"]): row["error_deg"] for row in result["table"]}
+    assert by[(100.0, False)] > by[(0.0, False)]
 
 
 def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
@@ -69,3 +74,13 @@ def test_one_training_take_is_an_error(tiny):
     one = dict(manifest, files=[f for f in manifest["files"] if f["split"] == "train"][:1])
     with pytest.raises(UsageError, match="needs two training takes"):
         choose_shrinkage(model_set, one, tiny.corpus)
+
+
+def test_a_rerun_of_train_skips_the_unchanged_choice(tiny):
+    before = (tiny.models / "tuning.json").read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)
+        report = train_models(tiny.corpus, tiny.models, train_config())
+    assert report["tune"] == "skipped"
+    assert (tiny.models / "tuning.json").read_text() == before
+    assert "tuning" in json.loads((tiny.models / "manifest.json").read_text())
