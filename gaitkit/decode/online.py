@@ -30,6 +30,12 @@ and decides with one of the strategies
     delay).  With L >= the stream length and :meth:`OnlineDecoder.flush`
     at the end, the decisions are exactly the offline Viterbi path.
 
+Two optional means of recovery (the reconstructor's defaults): step
+duration bounds on the partial paths (``durations``), and a decision path
+that moves only along the network and re-synchronises on the best state
+when that is ahead by a margin (``resync``); with both, no decision stays
+on one model longer than its longest step.
+
 Every decision also reports the normalised log likelihood of the observed
 dimensions and the progress (0 to 1) through the current model, the
 posterior-weighted position of the states of the decided model instance
@@ -150,6 +156,22 @@ class OnlineDecoder:
     lag : int
         L, frames of delay, for ``"fixed-lag"`` and ``"filter"`` (smoothing);
         must be 0 for ``"viterbi"``.
+    durations : dict of str to (int, int), optional
+        Step-duration bounds in frames, ``{model: (min, max)}`` (models
+        left out are unbounded): a partial path stays in a model instance
+        at most ``max`` frames and leaves it no sooner than ``min``; a
+        state whose every transition the bounds forbid keeps its
+        unconstrained best, so the network is never left empty.  They
+        shape the Viterbi recursion (viterbi and fixed-lag decisions, not
+        the forward filter).  Without them a path can stay on one broad
+        state for ever (the lock-up of issue 13).
+    resync : float, optional
+        ``"viterbi"`` only: decide along one path through the network,
+        re-synchronising on the best state when it is more than `resync`
+        log units per observed dimension ahead (see :meth:`_follow`);
+        None decides the best partial path's state at every frame, the
+        paper's decision, which flips between near-equal hypotheses.
+        :attr:`resyncs` counts the re-synchronisations since the reset.
 
     Examples
     --------
@@ -209,8 +231,8 @@ class OnlineDecoder:
         succ[net.pred[finite], np.nonzero(finite)[0]] = True
         self._succ = succ
         self._same_inst = net.state_model_inst[:, None] == net.state_model_inst[None, :]
-        self._succ_within = succ & (net.state_model_inst[:, None] == net.state_model_inst[None, :]) \
-            & (np.asarray(net.state_num)[None, :] >= np.asarray(net.state_num)[:, None])
+        num = np.asarray(net.state_num)
+        self._succ_within = succ & self._same_inst & (num[None, :] >= num[:, None])
         self._dmin_state = np.ones(S, dtype=np.intp)
         self._dmax_state = np.full(S, np.iinfo(np.intp).max, dtype=np.intp)
         if self.durations:
@@ -273,7 +295,9 @@ class OnlineDecoder:
         or goes to a successor, and leaves a step no sooner than the
         step's shortest duration), choosing the best partial score among
         those states, unless the best state of all is more than `resync`
-        log units ahead: then it re-synchronises there.  The partial paths
+        log units per observed dimension ahead: then it re-synchronises
+        there.  Once the decided step is as long as its longest, it must
+        end, and a re-synchronisation may not restart the same model.  The partial paths
         flip between near-equal hypotheses from frame to frame; following
         one path keeps a flip from counting as a step.
         """
