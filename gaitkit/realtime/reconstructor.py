@@ -35,12 +35,13 @@ import numpy as np
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.realtime.options import ReconstructorOptions
 from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
 
 __all__ = ["Reconstructor", "OutputFrame", "Calibration", "load_model_dir", "corpus_windows",
-           "ENGINES", "CALIBRATIONS", "ASSIGNMENTS", "DECODER_INPUTS", "DEFAULT_RESYNC",
+           "ENGINES", "CALIBRATIONS", "ASSIGNMENTS",
            "phase_features", "step_duration_bounds", "training_step_frames"]
 
 ENGINES = ("window", "recursive")
@@ -193,13 +194,8 @@ def load_model_dir(model_dir):
     return model_set, manifest, stats
 
 
-#: The decision path's re-synchronisation margin (log units of the partial
-#: Viterbi scores per observed dimension), chosen on the Bandai held-out
-#: takes (README: 270 log units over the 90 observed dimensions).
-DEFAULT_RESYNC = 3.0
 #: Seconds of input whose mean the decoder's offset calibration takes.
 PHASE_CALIBRATION_SECONDS = 2.0
-DECODER_INPUTS = ("phase", "mapping")
 #: Step-duration bounds relative to the training steps: the shortest allowed
 #: is this fraction of the median step, the longest this multiple of the
 #: longest step.
@@ -269,59 +265,22 @@ class Reconstructor:
         Step models over the corpus' full vectors (statics, deltas, accels).
     manifest : dict
         The corpus manifest (``gaitkit prepare``).
-    strategy : {"viterbi", "filter", "fixed-lag"}
-        Decoder decision strategy; `lag` frames of delay for fixed-lag.
-    lag : int
-    past, current, future : int
-        P, C, F of the state queue (defaults 20, 1, 0: no added delay).
-    mapping : bool
-        Covariance-based mapping; False gives every frame its state's mean
-        (the "average walk").
-    engine : {"window", "recursive"}
-        MAGE window MLPG over the queue, or the recursive (Kalman) engine.
-    covariance : {"diag", "full"}
-        MLPG with per-dimension precisions or full precision blocks.
-    input_deltas : bool
-        Observe the input deltas as well; they need the delta window's
-        future frames (one frame of delay with HTS windows).
-    calibration : {"none", "offset", "adaptive"}
-    calibration_seconds : float
+    options : ReconstructorOptions, optional
+        Decoder, mapping, queue and engine settings (their help, limits and
+        defaults: :data:`gaitkit.realtime.options.SETTINGS`); the defaults
+        when not given.
     train_mean : ndarray, optional
         Mean of every model dimension over the training data (needed by a
         calibration).
-    network : {"alternating", "free-loop"}
-    shrinkage : float >= 0, or None
-        Ridge shrinkage of the per-state regressions, relative to the input
-        variances (0 is the exact conditional of the paper).  None (the
-        default; also any negative value, the recipe's "auto") takes the
-        model folder's choice, made by leave-one-take-out cross-validation
-        in ``gaitkit train`` (the manifest's ``tuning``; 0 without one).
-    causal_deltas : bool or None
-        Give the mapping the input's causal first differences as its delta
-        features (:func:`phase_features`; no delay), in place of the
-        central deltas of `input_deltas` (one frame of delay).  None (the
-        default): the model folder's cross-validated choice.
-    decoder_input : {"phase", "mapping"}
-        What the online decoder observes.  ``"phase"`` (default): the input
-        statics, offset-calibrated over their first
-        :data:`PHASE_CALIBRATION_SECONDS` towards the training mean, and
-        their causal first differences (:func:`phase_features`; no delay).
-        ``"mapping"``: the mapping's input (the paper's).
-    resync : float or None
-        The decision path's re-synchronisation margin
-        (:class:`~gaitkit.decode.online.OnlineDecoder`; viterbi strategy
-        only); None decides the best partial path's state (the paper's).
-    step_bounds : bool
-        Bound the decoder's step durations by the training steps
-        (:func:`step_duration_bounds`).
-    assignment : {"hard", "soft"}
-        ``"hard"`` (the paper's): each frame is mapped with its decoded
-        state only.  ``"soft"``: with every state, weighted by the decoder's
-        filtered posteriors (precisions and precision-weighted means
-        summed), which removes the jumps at state changes.
+    **settings
+        Settings by name (``past=10, strategy="filter"``), applied over
+        `options`.
 
     Attributes
     ----------
+    settings : ReconstructorOptions
+    options : dict
+        The same as a dict (for status replies).
     input_dim, output_dim : int
     input_names, output_names : list of str
     frame_rate : float
@@ -329,49 +288,30 @@ class Reconstructor:
         Frames between an input frame and its output frame.
     """
 
-    def __init__(self, model_set, manifest, *, strategy="viterbi", lag=0, past=20, current=1,
-                 future=0, mapping=True, engine="window", covariance="diag",
-                 input_deltas=False, calibration="none", calibration_seconds=2.0,
-                 train_mean=None, network="alternating", assignment="hard", shrinkage=None,
-                 decoder_input="phase", resync=DEFAULT_RESYNC, step_bounds=True,
-                 causal_deltas=None):
-        if engine not in ENGINES:
-            raise UsageError(f"unknown engine {engine!r} (choose {', '.join(ENGINES)})")
-        if assignment not in ASSIGNMENTS:
-            raise UsageError(f"unknown assignment {assignment!r} "
-                             f"(choose {', '.join(ASSIGNMENTS)})")
-        for v, what in ((past, "past"), (current, "current"), (future, "future")):
-            if not (isinstance(v, (int, np.integer)) and v >= 0):
-                raise UsageError(f"{what} must be a whole number >= 0, got {v!r}")
-        if current < 1:
-            raise UsageError(f"current must be >= 1, got {current}")
-        if shrinkage is None or (isinstance(shrinkage, (int, float)) and shrinkage < 0):
-            # the model folder's cross-validated choice (gaitkit train), else exact
-            shrinkage = float((manifest.get("tuning") or {}).get("shrinkage", 0.0))
-        if isinstance(shrinkage, bool) or not (isinstance(shrinkage, (int, float))
-                                               and shrinkage >= 0):
-            raise UsageError(f"shrinkage must be a number >= 0, got {shrinkage!r}")
-        if causal_deltas is None:
-            # the model folder's cross-validated choice; never with central deltas
-            causal_deltas = (manifest.get("tuning") or {}).get("input_deltas") == "causal" \
-                and not input_deltas
+    def __init__(self, model_set, manifest, options: ReconstructorOptions | None = None, *,
+                 train_mean=None, **settings):
+        o = options if options is not None else ReconstructorOptions()
+        if settings:
+            o = o.changed(**settings)
+        strategy, lag, past, current, future = o.strategy, o.lag, o.past, o.current, o.future
+        mapping, covariance, input_deltas = o.mapping, o.covariance, o.input_deltas
+        calibration, network, assignment = o.calibration, o.network, o.assignment
+        tuning = manifest.get("tuning") or {}
+        # shrinkage < 0 and causal_deltas "auto": the model folder's
+        # leave-one-take-out choice (gaitkit train), else the exact mapping
+        shrinkage = o.shrinkage if o.shrinkage >= 0 else float(tuning.get("shrinkage", 0.0))
+        causal_deltas = (o.causal_deltas == "on" or o.causal_deltas == "auto"
+                         and tuning.get("input_deltas") == "causal" and not input_deltas)
         if causal_deltas and input_deltas:
             raise UsageError("causal_deltas and input_deltas are two ways of giving the "
                              "mapping the input's deltas: choose one")
-        if decoder_input not in DECODER_INPUTS:
-            raise UsageError(f"unknown decoder input {decoder_input!r} "
-                             f"(choose {', '.join(DECODER_INPUTS)})")
+        decoder_input, step_bounds = o.decoder_input, o.step_bounds
+        resync = o.resync if o.resync > 0 and strategy == "viterbi" else None
         self.model_set = model_set
         self.manifest = manifest
-        self.options = dict(strategy=strategy, lag=int(lag), past=int(past),
-                            current=int(current), future=int(future), mapping=bool(mapping),
-                            engine=engine, covariance=covariance,
-                            input_deltas=bool(input_deltas), calibration=calibration,
-                            calibration_seconds=float(calibration_seconds), network=network,
-                            assignment=assignment, shrinkage=float(shrinkage),
-                            decoder_input=decoder_input,
-                            resync=None if resync is None else float(resync),
-                            step_bounds=bool(step_bounds), causal_deltas=bool(causal_deltas))
+        self.settings = o
+        self.options = o.as_dict()
+        self.shrinkage, self.causal_deltas = shrinkage, causal_deltas   # as resolved
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -417,8 +357,7 @@ class Reconstructor:
             else x_dims
         self._phase = self._phase and n_windows >= 2
         self.decoder = OnlineDecoder(net, dims=dec_dims, strategy=strategy, lag=lag,
-                                     durations=bounds,
-                                     resync=resync if strategy == "viterbi" else None)
+                                     durations=bounds, resync=resync)
         # mapping, once per state and mask
         gaussians, state_labels = [], []
         for hmm, k, state in model_set.emitting_states():
@@ -435,7 +374,7 @@ class Reconstructor:
         self._net_labels = [str(m) for m in net.state_model]
         self._net_state_num = np.asarray(net.state_num, dtype=np.intp)
         # synthesis engine
-        if engine == "window":
+        if o.engine == "window":
             self.engine = WindowMLPG(windows, out_static.size, past, current, future,
                                      covariance=covariance)
         elif covariance == "diag":
@@ -456,7 +395,7 @@ class Reconstructor:
                                               self.frame_rate, PHASE_CALIBRATION_SECONDS)
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
-                                       self.frame_rate, calibration_seconds)
+                                       self.frame_rate, o.calibration_seconds)
         # input deltas: the corpus' delta window over the calibrated input,
         # clamped at the take's start (as HCopy does), `right` frames late
         self._delta_win = windows[1] if input_deltas else None
@@ -490,21 +429,29 @@ class Reconstructor:
         self._obs = {}                                 # frame -> observed vector
         self._decisions = deque()                      # (frame, label, state, score)
 
-    def configure(self, **changes) -> None:
-        """Change options (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
+    def configure(self, options: ReconstructorOptions | None = None, **changes) -> None:
+        """Change settings (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
 
-        The reconstructor is rebuilt with the new options (the per-model
-        precomputation runs again) and starts a new take.
+        The reconstructor is rebuilt with the new settings (the per-model
+        precomputation runs again) and starts a new take.  Leaving the
+        fixed-lag strategy without naming a lag sets it to 0.
+
+        Parameters
+        ----------
+        options : ReconstructorOptions, optional
+            All the settings at once (then `changes` apply over them).
+        **changes
+            Settings by name; None values are ignored.
+
+        Raises
+        ------
+        UsageError
+            An unknown setting or a value outside its limits; this
+            reconstructor is then left as it was.
         """
-        unknown = set(changes) - set(self.options)
-        if unknown:
-            raise UsageError(f"unknown reconstructor option(s): {', '.join(sorted(unknown))}")
-        opts = dict(self.options)
-        opts.update({k: v for k, v in changes.items() if v is not None})
-        if opts.get("strategy") != "fixed-lag" and "lag" not in changes:
-            opts["lag"] = 0
+        target = (options if options is not None else self.settings).changed(**changes)
         # build the new one first: a bad option leaves this one as it was
-        new = Reconstructor(self.model_set, self.manifest, train_mean=self._train_mean, **opts)
+        new = Reconstructor(self.model_set, self.manifest, target, train_mean=self._train_mean)
         self.__dict__.update(new.__dict__)
 
     def describe(self) -> dict:

@@ -45,8 +45,8 @@ __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "PAPER", "TakeScorer", "rec
 
 #: The paper's set-up: the exact regression, the decoder on the mapping's
 #: input deciding the best partial path, no step-duration bounds.
-PAPER = {"shrinkage": 0.0, "causal_deltas": False, "decoder_input": "mapping",
-         "resync": None, "step_bounds": False}
+PAPER = {"shrinkage": 0.0, "causal_deltas": "off", "decoder_input": "mapping",
+         "resync": 0.0, "step_bounds": False}
 
 #: (name, reconstructor options) -- the rows of the issue's table: the
 #: recipe's defaults (no options: the decoder's recovery, the model folder's
@@ -286,6 +286,9 @@ def format_table(result: dict) -> str:
              if "median_us" in r else f"{'':8s} {'':8s} {'':10s}")
         lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} {r['pos']:8.3f} {r['jerk']:6.2f} "
                      f"{r['style_acc']:6.2f} {t}")
+    lines.append("units: rot degrees; pos the skeleton's length unit (that of its BVH "
+                 "offsets: cm for the walker and the Bandai takes); jerk reconstructed over "
+                 "real (1 = as smooth); style fraction of takes recognised")
     lines.append(f"style classifier: chance {result['chance']:.2f}, on the real legs "
                  f"{result['real_legs_style_acc']:.2f} ({len(result['test_takes'])} test takes)")
     return "\n".join(lines) + "\n"

@@ -151,8 +151,9 @@ def test_reset_makes_a_rerun_identical(loaded, tiny_model, take):
 
 @pytest.mark.parametrize("covariance", ["diag", "full"])
 def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
+    take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
-    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas=False)
+    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas="off")
     values, frames = rec.run(take)
     idx = [rec.mapping.index(f.label, f.state) for f in frames]
     means, precisions = rec.mapping.map_sequence(idx, take)
@@ -161,6 +162,7 @@ def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
 
 
 def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
+    take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
     rec = make(loaded, mapping=False, past=T, future=T)
     values, frames = rec.run(take)
@@ -175,7 +177,7 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
     values2, frames2 = rec.run(nudged)
     assert [(f.label, f.state) for f in frames2] == [(f.label, f.state) for f in frames]
     np.testing.assert_array_equal(values2, values)
-    mapped = make(loaded, past=T, future=T, causal_deltas=False)
+    mapped = make(loaded, past=T, future=T, causal_deltas="off")
     m1, f1 = mapped.run(take)
     m2, f2 = mapped.run(nudged)
     assert [(f.label, f.state) for f in f1] == [(f.label, f.state) for f in f2]
@@ -254,11 +256,11 @@ def test_bad_frames(loaded, take):
 def test_bad_options(loaded):
     with pytest.raises(UsageError, match=r"unknown engine 'kalman'"):
         make(loaded, engine="kalman")
-    with pytest.raises(UsageError, match=r"current must be >= 1, got 0"):
+    with pytest.raises(UsageError, match=r"current must be within 1\.\.30 frames .*got 0"):
         make(loaded, current=0)
-    with pytest.raises(UsageError, match=r"past must be a whole number >= 0, got -1"):
+    with pytest.raises(UsageError, match=r"past must be within 0\.\.150 frames .*got -1"):
         make(loaded, past=-1)
-    with pytest.raises(UsageError, match=r"a grammar network is for offline decoding"):
+    with pytest.raises(UsageError, match=r"network 'grammar' is for offline decoding only"):
         make(loaded, network="grammar")
     model_set, manifest, _ = loaded
     with pytest.raises(UsageError, match=r"a calibration needs the training data's mean"):
@@ -318,13 +320,13 @@ def test_reset_after_flush_starts_a_new_take(loaded, take):
 
 
 def test_causal_deltas_add_no_delay_and_central_ones_the_window_reach(loaded):
-    assert make(loaded, causal_deltas=True).delay == 0
+    assert make(loaded, causal_deltas="on").delay == 0
     central = make(loaded, input_deltas=True)
     assert central.delay == corpus_windows(loaded[1])[1].right > 0
     with pytest.raises(UsageError, match="choose one"):
-        make(loaded, causal_deltas=True, input_deltas=True)
+        make(loaded, causal_deltas="on", input_deltas=True)
 
 
 def test_decoder_options_are_checked(loaded):
-    with pytest.raises(UsageError, match="unknown decoder input"):
+    with pytest.raises(UsageError, match="unknown decoder_input"):
         make(loaded, decoder_input="legs")

@@ -54,9 +54,9 @@ def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
     assert manifest["tuning"]["shrinkage"] == table["shrinkage"]
     model_set, manifest, stats = load_model_dir(tiny.models)
     rec = Reconstructor(model_set, manifest, train_mean=stats["mean"])
-    assert rec.options["shrinkage"] == table["shrinkage"]
+    assert rec.shrinkage == table["shrinkage"] and rec.options["shrinkage"] < 0
     # --shrinkage stays an override
-    assert Reconstructor(model_set, manifest, shrinkage=0.5).options["shrinkage"] == 0.5
+    assert Reconstructor(model_set, manifest, shrinkage=0.5).shrinkage == 0.5
 
 
 def test_fold_models_leave_the_take_out(tiny):
