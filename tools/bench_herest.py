@@ -11,16 +11,39 @@ median of ``--repeat`` iterations (E-step + M-step) is printed.
 For scale (issue 4): HTK 3.4.1's HERest takes about 0.67 s per iteration
 on this set on a 2-core machine; the target is 0.22 s or less.
 
-Usage: ``python tools/bench_herest.py [--repeat 5] [--diag]``.  Exits 0
-with a message when the corpus is absent.
+Whole processes (issue 12): ``--tools`` writes the corpus as HTK files
+(USER_D_A parameter files, an MLF, a 5-state full-covariance prototype,
+``vFloors`` from ``gaitkit hcompv -f 0.01``) into a temporary folder and
+times ``gaitkit hinit``, ``gaitkit hrest`` (from HInit's model; ``-e 0``, so
+that both tools run the 20 iterations) and one
+``gaitkit herest`` iteration over the corpus listed 10 times, each as a
+whole process with start-up included, median of ``--proc-repeat`` runs.
+When ``HTK_BIN`` names a folder with HTK 3.4.1's HInit, HRest and HERest,
+the same commands are timed with HTK in the same run (alternating, so
+both see the same load) and the ratios HTK / gaitkit printed.  Both tools
+start HRest and HERest from the same (HTK's when present) models.
+
+``--parity`` (with ``--tools`` and ``HTK_BIN``) also runs one HTK HERest
+over the corpus listed once and prints the largest mean difference of
+gaitkit's HERest from it, in global standard deviations, with gaitkit's
+exact scoring and with HTK's float32 full-covariance scoring emulated
+(tests/fixtures/README.md: the cause of the difference).  CPU seconds of
+each process are printed next to the wall time: on a loaded machine they
+are the steadier measure.
+
+Usage: ``python tools/bench_herest.py [--repeat 5] [--diag] [--tools
+[--proc-repeat 3] [--parity]]``.  Exits 0 with a message when the corpus is absent.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 # One BLAS thread: on a shared 2-core machine OpenBLAS's threads make the
@@ -106,6 +129,197 @@ def initial_models(takes, dim, full, hinit_iters=0):
     return ms, var_floor
 
 
+def write_htk_corpus(root, takes, dim, full, samp_period, repeat_list=10):
+    """The corpus as HTK files under `root` (for whole-process timing)."""
+    from gaitkit.htk.param import write_param
+    os.makedirs(os.path.join(root, "param"))
+    paths = []
+    with open(os.path.join(root, "steps.mlf"), "w") as mlf:
+        mlf.write("#!MLF!#\n")
+        for name, x, _, steps in takes:
+            path = os.path.join("param", name + ".htk")
+            write_param(os.path.join(root, path), x, samp_period, "USER_D_A")
+            paths.append(path)
+            mlf.write(f'"*/{name}.lab"\n')
+            for s, e, label in steps:
+                mlf.write(f"{s * samp_period} {e * samp_period} {label}\n")
+            mlf.write(".\n")
+    with open(os.path.join(root, "train.scp"), "w") as f:
+        f.write("\n".join(paths) + "\n")
+    with open(os.path.join(root, "train10.scp"), "w") as f:
+        f.write("\n".join(paths * repeat_list) + "\n")
+    with open(os.path.join(root, "models.list"), "w") as f:
+        f.write("L\nR\n")
+    with open(os.path.join(root, "train.cfg"), "w") as f:
+        f.write("APPLYVFLOOR = T\n")
+    kind = "FullC" if full else "DiagC"
+    zeros = " ".join(["0.0"] * dim)
+    with open(os.path.join(root, "proto"), "w") as f:
+        f.write(f"~o <VecSize> {dim} <USER_D_A> <NullD> <{kind}>\n~h \"proto\"\n"
+                "<BeginHMM>\n<NumStates> 7\n")
+        for k in range(2, 7):
+            f.write(f"<State> {k}\n<Mean> {dim}\n {zeros}\n")
+            if full:
+                f.write(f"<InvCovar> {dim}\n")
+                for i in range(dim):
+                    f.write(" " + " ".join(["1.0"] + ["0.0"] * (dim - i - 1)) + "\n")
+            else:
+                f.write(f"<Variance> {dim}\n " + " ".join(["1.0"] * dim) + "\n")
+        f.write("<TransP> 7\n")
+        for i in range(7):
+            row = [0.0] * 7
+            if i == 0:
+                row[1] = 1.0
+            elif i < 6:
+                row[i], row[i + 1] = 0.6, 0.4
+            f.write(" " + " ".join(f"{v:.1f}" for v in row) + "\n")
+        f.write("<EndHMM>\n")
+
+
+def _run(argv, cwd):
+    """(wall seconds, CPU seconds, output) of one whole process."""
+    import resource
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    proc = subprocess.run(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True)
+    seconds = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_herest: {' '.join(argv)} failed:\n{proc.stdout[-2000:]}")
+    return seconds, cpu, proc.stdout
+
+
+def full_parity(root, takes, htk_bin):
+    """Max mean error of one HERest iteration (corpus once) against HTK's,
+    with gaitkit's scoring and with HTK's float32 scoring emulated."""
+    from gaitkit.htk.mmf import read_mmf
+    from gaitkit.train.forward_backward import htk_full_log_likelihood
+    from gaitkit.train.herest import MIN_LOG_FWD, PreparedSet, accumulate_utterance, reestimate
+    from gaitkit.train.stats import Accumulators
+    os.makedirs(os.path.join(root, "HTK", "hmm1_once"), exist_ok=True)
+    _run([os.path.join(htk_bin, "HERest"), "-C", "train.cfg", "-I", "steps.mlf", "-H", "macros",
+          "-S", "train.scp", "-H", "HTK/hrest/L", "-H", "HTK/hrest/R", "-M", "HTK/hmm1_once",
+          "models.list"], root)
+    j = lambda *p: os.path.join(root, *p)   # noqa: E731
+    theirs = read_mmf([j("macros"), j("HTK", "hmm1_once", "L"), j("HTK", "hmm1_once", "R")])
+    sd = np.concatenate([t[1] for t in takes]).astype(np.float64).std(axis=0)
+    for emulate in (False, True):
+        ms = read_mmf([j("macros"), j("HTK", "hrest", "L"), j("HTK", "hrest", "R")])
+        prepared = PreparedSet(ms)
+        acc = Accumulators.zeros(ms)
+        t0 = time.perf_counter()
+        for _, x, labels, _ in takes:
+            x = x.astype(np.float64)
+            log_pdf = None if not emulate else np.stack(
+                [htk_full_log_likelihood(x, g) for g in prepared.gaussians], axis=1
+            ).astype(np.float64)
+            accumulate_utterance(acc, prepared, x, labels, min_log_fwd=MIN_LOG_FWD,
+                                 min_log_occ=-MIN_LOG_FWD, log_pdf=log_pdf)
+        reestimate(ms, acc.flush(), var_floor=ms.var_floor())
+        worst, where = 0.0, None
+        for name in ("L", "R"):
+            for k, (a, b) in enumerate(zip(ms[name].states, theirs[name].states)):
+                e = float(np.max(np.abs(a.gaussian.mean - b.gaussian.mean) / sd))
+                if e > worst:
+                    worst, where = e, f"model {name} state {k + 2}"
+        what = "HTK's float32 scoring emulated" if emulate else "gaitkit's scoring"
+        print(f"  HERest means vs HTK's (corpus once), {what}: max {worst:.3g} global sd "
+              f"({where}; {time.perf_counter() - t0:.0f} s)")
+
+
+def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, parity=False):
+    """Whole-process seconds of hinit/hrest/herest, gaitkit and (optionally) HTK."""
+    import re
+    root = tempfile.mkdtemp(prefix="bench_herest_", dir=workdir)
+    try:
+        write_htk_corpus(root, takes, dim, full, samp_period)
+        gk = [sys.executable, "-m", "gaitkit.cli.main"]
+        os.makedirs(os.path.join(root, "hcompv"))
+        _run(gk + ["hcompv", "-C", "train.cfg", "-f", "0.01", "-m", "-S", "train.scp",
+                   "-M", "hcompv", "proto"], root)
+        kind = "<FullC>" if full else "<DiagC>"
+        with open(os.path.join(root, "hcompv", "vFloors")) as f:
+            floors = f.read()
+        with open(os.path.join(root, "macros"), "w") as f:
+            f.write(f"~o <VecSize> {dim} <USER_D_A> {kind}\n{floors}")
+        tools = {"gaitkit": {"hinit": gk + ["hinit"], "hrest": gk + ["hrest"],
+                             "herest": gk + ["herest"]}}
+        if htk_bin:
+            tools["HTK"] = {t: [os.path.join(htk_bin, n)] for t, n in
+                            (("hinit", "HInit"), ("hrest", "HRest"), ("herest", "HERest"))}
+        common = ["-A", "-T", "1", "-C", "train.cfg", "-I", "steps.mlf", "-H", "macros"]
+        # the models HRest and HERest start from: HTK's when present
+        first = "HTK" if htk_bin else "gaitkit"
+        for who in tools:
+            for name in ("L", "R"):
+                os.makedirs(os.path.join(root, who, "hinit"), exist_ok=True)
+                os.makedirs(os.path.join(root, who, "hrest"), exist_ok=True)
+        argvs = {
+            "hinit": lambda who: common + ["-S", "train.scp", "-l", "L", "-o", "L",
+                                           "-M", f"{who}/hinit", "proto"],
+            # -e 0: both run HRest's 20 iterations (where each stops by
+            # itself depends on float32 noise, tests/fixtures/README.md)
+            "hrest": lambda who: common + ["-S", "train.scp", "-l", "L", "-e", "0",
+                                           "-M", f"{who}/hrest", f"{first}/hinit/L"],
+            "herest": lambda who: common + ["-S", "train10.scp", "-H", f"{first}/hrest/L",
+                                            "-H", f"{first}/hrest/R", "-M", f"{who}/hmm1",
+                                            "models.list"],
+        }
+        # inputs of hrest/herest from the first tool (untimed)
+        for name in ("L", "R"):
+            _run(tools[first]["hinit"] + common + ["-S", "train.scp", "-l", name, "-o", name,
+                                                   "-M", f"{first}/hinit", "proto"], root)
+            _run(tools[first]["hrest"] + common + ["-S", "train.scp", "-l", name,
+                                                   "-M", f"{first}/hrest",
+                                                   f"{first}/hinit/{name}"], root)
+        for who in tools:
+            os.makedirs(os.path.join(root, who, "hmm1"), exist_ok=True)
+        results = {}
+        for tool in ("hinit", "hrest", "herest"):
+            for _ in range(repeat):
+                for who in tools:
+                    sec, cpu, out = _run(tools[who][tool] + argvs[tool](who), root)
+                    results.setdefault((who, tool), []).append(sec)
+                    results.setdefault((who, tool, "cpu"), []).append(cpu)
+                    if tool == "hrest":
+                        its = re.findall(r"iter(?:ation)? (\d+)", out)
+                        results[(who, "hrest iterations")] = its[-1] if its else "?"
+        try:
+            load = " (1-minute load average %.1f on %d cores)" % (os.getloadavg()[0],
+                                                                   os.cpu_count())
+        except OSError:
+            load = ""
+        print(f"whole processes, median of {repeat}{load}:")
+        for tool in ("hinit", "hrest", "herest"):
+            parts = []
+            for who in tools:
+                parts.append(f"{who} {statistics.median(results[(who, tool)]):.2f} s "
+                             f"(CPU {statistics.median(results[(who, tool, 'cpu')]):.2f} s)")
+            line = f"  {tool:7s} " + ", ".join(parts)
+            if htk_bin:
+                ratio = (statistics.median(results[("HTK", tool)])
+                         / statistics.median(results[("gaitkit", tool)]))
+                ratio_cpu = (statistics.median(results[("HTK", tool, "cpu")])
+                             / statistics.median(results[("gaitkit", tool, "cpu")]))
+                line += f"; HTK / gaitkit = {ratio:.2f}x wall, {ratio_cpu:.2f}x CPU"
+            if tool == "hrest":
+                line += " (stopped at iteration " + ", ".join(
+                    f"{who} {results[(who, 'hrest iterations')]}" for who in tools) + ")"
+            if tool == "herest":
+                line += " (one iteration, corpus listed 10 times)"
+            print(line)
+        if parity and htk_bin and full:
+            full_parity(root, takes, htk_bin)
+        return results
+    finally:
+        if workdir is None:
+            shutil.rmtree(root, ignore_errors=True)
+        else:
+            print(f"the files are kept in {root}")
+
+
 def one_iteration(ms, takes, var_floor):
     from gaitkit.train.herest import collect, reestimate
     acc = collect(ms, ((name, x, labels) for name, x, labels, _ in takes))
@@ -122,6 +336,16 @@ def main(argv=None):
     ap.add_argument("--hinit", type=int, default=0, metavar="N",
                     help="initialise with HInit (uniform + N Viterbi iterations) and report "
                          "the covariance regularisation it needed")
+    ap.add_argument("--tools", action="store_true",
+                    help="time gaitkit hinit/hrest/herest as whole processes "
+                         "(and HTK's when HTK_BIN is set)")
+    ap.add_argument("--proc-repeat", type=int, default=3, metavar="N",
+                    help="runs of each whole process (--tools)")
+    ap.add_argument("--workdir", metavar="DIR",
+                    help="keep the --tools files in a new folder under DIR")
+    ap.add_argument("--parity", action="store_true",
+                    help="with --tools and HTK_BIN: HERest's means against HTK's, with "
+                         "gaitkit's and with HTK's float32 full-covariance scoring")
     args = ap.parse_args(argv)
     if not (os.path.isdir(CORPUS) and os.path.isfile(MANIFEST)):
         print("bench_herest: ../shared/data/bandai-walk or the HTK manifest is absent; skipped")
@@ -132,6 +356,12 @@ def main(argv=None):
     n_frames = sum(t[1].shape[0] for t in takes)
     print(f"corpus: {len(takes)} takes, {n_frames} frames, {dim} dims "
           f"({len(spec.joints)} joints), loaded in {time.perf_counter() - t0:.1f} s")
+    if args.tools:
+        with open(MANIFEST) as f:
+            samp_period = int(json.load(f)["samp_period"])
+        time_tools(takes, dim, not args.diag, samp_period, args.proc_repeat,
+                   os.environ.get("HTK_BIN"), args.workdir, args.parity)
+        return 0
     ms, var_floor = initial_models(takes, dim, not args.diag, args.hinit)
     acc = one_iteration(ms, takes, var_floor)          # warm-up
     times, cpu = [], []

@@ -209,7 +209,8 @@ def decode_per_take(corpus_dir, model_dir, config):
     in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
     out = {}
     for name, _, s in E.load_takes(corpus_dir, manifest, "test"):
-        _, labels, states = rec.replay(s[:, in_static])
+        res = rec.replay(s[:, in_static])
+        labels, states = res.labels, res.states
         steps = runs_to_labels(labels, states, 1)
         ref = [lab for _, _, lab in next(f for f in manifest["files"]
                                          if f["name"] == name)["steps"]]

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import click
 from click.core import ParameterSource
 
+from gaitkit import blas
 from gaitkit.errors import GaitkitError, GaitkitWarning
 
 __all__ = ["cli", "COMMANDS", "HTK_TOOLS", "GLOBAL_OPTIONS", "GlobalOption"]
@@ -63,6 +64,23 @@ def _set_log_level(settings):
                                          logging.INFO if verbose else logging.WARNING)
     logging.basicConfig(format="gaitkit: %(message)s", stream=sys.stderr)
     logging.getLogger("gaitkit").setLevel(level)
+
+
+def _set_threads(settings):
+    """Apply ``--threads`` (or ``GAITKIT_THREADS``, or 1) to the whole process."""
+    # threadpoolctl limits only BLAS libraries already loaded, and numpy
+    # loads OpenBLAS: import it here (not at the top: `gaitkit --help`
+    # stays fast) so the limit holds whatever the command imports later
+    import numpy  # noqa: F401
+    threads = settings.get("threads")
+    try:
+        count = blas.use_threads(threads)
+    except GaitkitError as exc:
+        raise click.UsageError(str(exc)) from None
+    if threads is not None:
+        # the count also reaches gaitkit processes started from this one,
+        # and the recipe reads it back to record it in the model folder
+        os.environ[blas.ENV_VAR] = str(count)
 
 
 @dataclass(frozen=True)
@@ -124,6 +142,11 @@ GLOBAL_OPTIONS = (
                                      "no progress)."}, apply=_set_log_level),
     GlobalOption(("--debug",), {"is_flag": True, "help": "Show tracebacks and Python's own "
                                 "warning format."}),
+    GlobalOption(("--threads",), {"metavar": "N", "default": None,
+                                  "help": f"BLAS threads (default ${blas.ENV_VAR} or "
+                                          f"{blas.DEFAULT_THREADS}); gaitkit's small-matrix "
+                                          "work is fastest single-threaded."},
+                 apply=_set_threads),
 )
 
 

@@ -31,6 +31,7 @@ import time
 
 import numpy as np
 
+from gaitkit.blas import current_threads
 from gaitkit.decode import hvite, results
 from gaitkit.decode.hvite import HViteOptions
 from gaitkit.decode.results import HResultsOptions
@@ -534,5 +535,5 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         json.dump(train_stats, f)
     with atomic_write(j("recipe.json"), "w") as f:
         json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
-                   "report": report}, f, indent=1)
+                   "blas_threads": current_threads(), "report": report}, f, indent=1)
     return report

@@ -155,7 +155,7 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
             rec = Reconstructor(fold, manifest, train_mean=train_mean, shrinkage=shrink,
                                 input_deltas=deltas is True,
                                 causal_deltas="on" if deltas == "causal" else "off")
-            outputs, _, _ = rec.replay(statics[:, in_static])
+            outputs = rec.replay(statics[:, in_static]).outputs
             errors[c, k] = scorer.score(statics, outputs)["rot_deg"]
     mean = errors.mean(axis=1)
     best = int(np.argmin(mean))
