@@ -349,6 +349,8 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
           f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; whole-file replay "
           f"{t['replay_fps']:.0f} frames/s ({t['realtime_factor']:.0f}x realtime); "
           f"delay {stats['delay_frames']} frame(s)")
+    if "decode" in stats:
+        _echo(f"gaitkit reconstruct: {stats['decode']['summary']}")
     if view_path:
         from gaitkit.recipe.view import view_reconstruction
         view_reconstruction(view_path, input_bvh, output_bvh, labels_path)

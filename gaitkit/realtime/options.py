@@ -201,6 +201,18 @@ class ReconstructorOptions:
         0, "Frames of delay of the fixed-lag decoder (at least 1 with strategy fixed-lag, "
         "0 with viterbi; filter smooths over it).", low=0, high=MAX_LAG, units="frames",
         toml=("decode", "lag"))
+    decoder_input: str = _setting(
+        "phase", "What the decoder observes: phase (the input statics, offset-calibrated "
+        "over their first 2 s, and their causal differences; no delay) or mapping (the "
+        "mapping's input, the paper's).", choices=("phase", "mapping"),
+        toml=("decode", "decoder_input"))
+    resync: float = _setting(
+        3.0, "Re-synchronisation margin of the decision path, log units per observed "
+        "dimension (viterbi; 0: decide the best partial path, the paper's).", low=0.0,
+        high=1e6, toml=("decode", "resync"))
+    step_bounds: bool = _setting(
+        True, "Bound the decoder's step durations by the training steps (0.6x the median "
+        "to 1.3x the longest).", toml=("decode", "step_bounds"))
     network: str = _setting(
         "alternating", "Recognition network without end: alternating steps (L R L ...) or a "
         "free loop of the step models.", choices=("alternating", "free-loop"),
@@ -218,9 +230,13 @@ class ReconstructorOptions:
         True, "Covariance-based mapping of the state models given the input (off: each "
         "state's mean, the 'average walk').", toml=("synthesis", "mapping"))
     shrinkage: float = _setting(
-        0.0, "Ridge shrinkage of the mapping's regressions, times the input variances (0: "
-        "the exact conditional of the paper).", low=0.0, high=1e6,
-        toml=("synthesis", "shrinkage"))
+        -1.0, "Ridge shrinkage of the mapping's regressions, times the input variances (0: "
+        "the exact conditional of the paper; < 0: the model folder's leave-one-take-out "
+        "choice).", low=-1.0, high=1e6, toml=("synthesis", "shrinkage"))
+    causal_deltas: str = _setting(
+        "auto", "Give the mapping the input's causal differences as deltas (no delay): on, "
+        "off, or auto (the model folder's leave-one-take-out choice).",
+        choices=("auto", "on", "off"), toml=("synthesis", "causal_deltas"))
     engine: str = _setting(
         "window", "MLPG engine: window (MAGE's state queue) or recursive (Kalman-style).",
         choices=("window", "recursive"), toml=("synthesis", "engine"))

@@ -43,8 +43,9 @@ from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
 
-__all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir", "corpus_windows",
-           "ENGINES", "CALIBRATIONS", "ASSIGNMENTS"]
+__all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir",
+           "corpus_windows", "ENGINES", "CALIBRATIONS", "ASSIGNMENTS",
+           "phase_features", "step_duration_bounds", "training_step_frames"]
 
 ENGINES = ("window", "recursive")
 ASSIGNMENTS = ("hard", "soft")
@@ -240,6 +241,68 @@ def load_model_dir(model_dir):
     return model_set, manifest, stats
 
 
+#: Seconds of input whose mean the decoder's offset calibration takes.
+PHASE_CALIBRATION_SECONDS = 2.0
+#: Step-duration bounds relative to the training steps: the shortest allowed
+#: is this fraction of the median step, the longest this multiple of the
+#: longest step.
+STEP_MIN_OF_MEDIAN, STEP_MAX_OF_LONGEST = 0.6, 1.3
+
+
+def training_step_frames(manifest) -> dict:
+    """Frames of every complete training step, per model: ``{name: [n, ...]}``.
+
+    A take's first and last steps are cut by the take's ends, so they are
+    left out (unless a model has no other step).
+    """
+    full, cut = {}, {}
+    for f in manifest.get("files", ()):
+        if f.get("split") != "train":
+            continue
+        steps = f.get("steps") or []
+        for k, (start, end, name) in enumerate(steps):
+            (full if 0 < k < len(steps) - 1 else cut).setdefault(str(name), []).append(
+                int(end) - int(start))
+    return {m: full.get(m) or cut[m] for m in set(full) | set(cut)}
+
+
+def step_duration_bounds(step_frames) -> dict | None:
+    """The decoder's ``(min, max)`` step durations in frames per model, or
+    None without training steps (see :data:`STEP_MIN_OF_MEDIAN`)."""
+    if not step_frames:
+        return None
+    return {m: (max(1, int(np.floor(STEP_MIN_OF_MEDIAN * np.median(v)))),
+                max(1, int(np.ceil(STEP_MAX_OF_LONGEST * max(v)))))
+            for m, v in step_frames.items()}
+
+
+def expected_duration_bounds(model_set, names, factor=3.0) -> dict:
+    """Step-duration bounds without training steps: at most `factor` times
+    each model's expected duration (``sum 1 / (1 - a_ii)`` over its
+    emitting states), at least one frame."""
+    out = {}
+    for name in names:
+        a = np.diag(np.asarray(model_set[name].trans_mat, dtype=np.float64))[1:-1]
+        expected = float(np.sum(1.0 / np.maximum(1.0 - a, 1e-6)))
+        out[name] = (1, max(1, int(np.ceil(factor * expected))))
+    return out
+
+
+def phase_features(statics) -> np.ndarray:
+    """The decoder's observation of a take: statics and their causal first
+    differences (``x_t - x_(t-1)``, 0 at the first frame), shape (T, 2n).
+
+    The difference stands for the models' delta (the central difference,
+    which needs the next frame); it lags it by half a frame and adds no
+    delay.  It carries the phase of the arm swing that the statics alone
+    leave ambiguous.
+    """
+    x = np.asarray(statics, dtype=np.float64)
+    d = np.zeros_like(x)
+    d[1:] = x[1:] - x[:-1]
+    return np.hstack([x, d])
+
+
 class Reconstructor:
     """Decoder + mapping + state queue + MLPG, one frame at a time.
 
@@ -280,10 +343,22 @@ class Reconstructor:
         strategy, lag, past, current, future = o.strategy, o.lag, o.past, o.current, o.future
         mapping, covariance, input_deltas = o.mapping, o.covariance, o.input_deltas
         calibration, network, assignment = o.calibration, o.network, o.assignment
+        tuning = manifest.get("tuning") or {}
+        # shrinkage < 0 and causal_deltas "auto": the model folder's
+        # leave-one-take-out choice (gaitkit train), else the exact mapping
+        shrinkage = o.shrinkage if o.shrinkage >= 0 else float(tuning.get("shrinkage", 0.0))
+        causal_deltas = (o.causal_deltas == "on" or o.causal_deltas == "auto"
+                         and tuning.get("input_deltas") == "causal" and not input_deltas)
+        if causal_deltas and input_deltas:
+            raise UsageError("causal_deltas and input_deltas are two ways of giving the "
+                             "mapping the input's deltas: choose one")
+        decoder_input, step_bounds = o.decoder_input, o.step_bounds
+        resync = o.resync if o.resync > 0 and strategy == "viterbi" else None
         self.model_set = model_set
         self.manifest = manifest
         self.settings = o
         self.options = o.as_dict()
+        self.shrinkage, self.causal_deltas = shrinkage, causal_deltas   # as resolved
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -301,10 +376,11 @@ class Reconstructor:
         self.output_names = [columns[i] for i in out_static]
         self.input_dim, self.output_dim = in_static.size, out_static.size
         self.frame_rate = float(manifest["frame_rate"])
-        if input_deltas and n_windows < 2:
+        if (input_deltas or causal_deltas) and n_windows < 2:
             raise UsageError("input deltas asked for, but the corpus has no deltas")
+        self._causal = bool(causal_deltas)
         windows = corpus_windows(manifest)
-        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas else 1)
+        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas or causal_deltas else 1)
         y_dims = stacked_dims(out_static, n_static, n_windows)
         self.x_dims, self.y_dims = x_dims, y_dims
         # network, decoder
@@ -318,7 +394,17 @@ class Reconstructor:
                              "alternating or free-loop (a grammar network is for offline decoding)")
         else:
             raise UsageError(f"unknown network {network!r} (choose alternating, free-loop)")
-        self.decoder = OnlineDecoder(net, dims=x_dims, strategy=strategy, lag=lag)
+        self.step_frames = training_step_frames(manifest)
+        bounds = None
+        if step_bounds:
+            bounds = step_duration_bounds(self.step_frames) or expected_duration_bounds(
+                model_set, labels)
+        self._phase = decoder_input == "phase"
+        dec_dims = stacked_dims(in_static, n_static, 2) if self._phase and n_windows >= 2 \
+            else x_dims
+        self._phase = self._phase and n_windows >= 2
+        self.decoder = OnlineDecoder(net, dims=dec_dims, strategy=strategy, lag=lag,
+                                     durations=bounds, resync=resync)
         # mapping, once per state and mask
         gaussians, state_labels = [], []
         for hmm, k, state in model_set.emitting_states():
@@ -326,7 +412,7 @@ class Reconstructor:
             state_labels.append((hmm.name, k))
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
         self.mapping = StateMapping(gaussians, map_x, y_dims, covariance=covariance,
-                                    labels=state_labels, warn=False, shrinkage=o.shrinkage)
+                                    labels=state_labels, warn=False, shrinkage=shrinkage)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
@@ -350,6 +436,10 @@ class Reconstructor:
             raise UsageError("a calibration needs the training data's mean "
                              "(train_stats.json in the model folder)")
         self._train_mean = train_mean
+        self._phase_calibration = Calibration("offset" if target is not None else "none",
+                                              target if target is not None
+                                              else np.zeros(in_static.size),
+                                              self.frame_rate, PHASE_CALIBRATION_SECONDS)
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
                                        self.frame_rate, o.calibration_seconds)
@@ -357,7 +447,8 @@ class Reconstructor:
         # clamped at the take's start (as HCopy does), `right` frames late
         self._delta_win = windows[1] if input_deltas else None
         self._in_delay = windows[1].right if input_deltas else 0
-        self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else 1
+        self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else \
+            2 if self._causal else 1
         self.delay = self._in_delay + int(lag) + int(future)
         self.reset()
 
@@ -379,6 +470,9 @@ class Reconstructor:
         self.frames_out = 0
         self._flushed = False
         self._raw = deque(maxlen=self._hist)          # calibrated input statics
+        self._phase_calibration.reset()
+        self._phase_prev = None                        # the decoder's last static input
+        self._phase_obs = {}                           # frame -> decoder observation
         self._obs = {}                                 # frame -> observed vector
         self._decisions = deque()                      # (frame, label, state, score)
 
@@ -423,6 +517,8 @@ class Reconstructor:
         last), so it is complete ``right`` frames later.
         """
         raw = self._raw
+        if self._causal:
+            return [(newest, np.concatenate([raw[-1], raw[-1] - raw[0]]))]
         if self._delta_win is None:
             return [(newest, raw[-1])]
         win = self._delta_win
@@ -476,7 +572,7 @@ class Reconstructor:
         decisions = []
         for f, x in observed:
             self._obs[f] = x
-            d = self.decoder.push(x)
+            d = self.decoder.push(self._phase_obs.pop(f) if self._phase else x)
             if d is not None:
                 decisions.append((d.frame, d.label, d.state, d.score, d.index,
                                   self._obs.pop(d.frame), self._state_weights(d.frame)))
@@ -506,6 +602,11 @@ class Reconstructor:
             raise GaitkitError(f"frame {self.frames_in}: input has NaN or infinite values")
         t = self.frames_in
         self.frames_in += 1
+        if self._phase:
+            xc = self._phase_calibration(x)
+            prev = xc if self._phase_prev is None else self._phase_prev
+            self._phase_obs[t] = np.concatenate([xc, xc - prev])
+            self._phase_prev = xc
         self._raw.append(self.calibration(x))
         return self._synthesise(self._decide(self._observed(t)))
 
@@ -615,7 +716,9 @@ class Reconstructor:
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
-        if self._delta_win is None:
+        if self._causal:
+            obs = phase_features(raw)
+        elif self._delta_win is None:
             obs = raw
         else:
             win = self._delta_win
@@ -623,10 +726,11 @@ class Reconstructor:
             delta = sum(c * raw[np.clip(t + j, 0, n - 1)]
                         for j, c in zip(range(win.left, win.right + 1), win.coefficients) if c)
             obs = np.hstack([raw, delta])
+        dec_obs = phase_features(self._phase_calibration.apply_all(x)) if self._phase else obs
         if self.options["strategy"] == "viterbi":
-            net_states = self.decoder.viterbi_states(obs)
+            net_states = self.decoder.viterbi_states(dec_obs)
         else:
-            decisions = self.decoder.push_many(obs) + self.decoder.flush()
+            decisions = self.decoder.push_many(dec_obs) + self.decoder.flush()
             if len(decisions) != n:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)

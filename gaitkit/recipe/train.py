@@ -42,8 +42,10 @@ from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.htk import hhed
 from gaitkit.htk.args import beam_triple
 from gaitkit.htk.hhed import HHEdOptions
+from gaitkit.htk.mmf import read_mmf
 from gaitkit.recipe.cluster import InProcessEngine
 from gaitkit.recipe.config import config_digest, load_config
+from gaitkit.recipe.tune import SHRINKAGE_GRID, choose_shrinkage
 from gaitkit.synth import hmgens
 from gaitkit.synth.hmgens import HMGenSOptions
 from gaitkit.train import hcompv, herest, hinit, hrest
@@ -302,6 +304,23 @@ def _train_stats(corpus_dir, manifest, files):
             "std": np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)).tolist()}
 
 
+def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
+    """The mapping's shrinkage by leave-one-take-out (:mod:`gaitkit.recipe.tune`);
+    None where it cannot run (diagonal models, fewer than two training takes)."""
+    model_set = read_mmf([mmf_path])
+    n_train = sum(f["split"] == "train" for f in manifest["files"])
+    full = all(m.gaussian.is_full for h in model_set for st in h.states
+               for sm in st.streams for m in sm.mixtures)
+    if n_train < 2 or not full:
+        report["tune"] = "not run (needs full covariances and two training takes)"
+        return None
+    t0 = time.perf_counter()
+    tuning = choose_shrinkage(model_set, manifest, corpus_dir,
+                              train_mean=train_stats.get("mean"))
+    report["tune"] = round(time.perf_counter() - t0, 3)
+    return tuning
+
+
 def _run_model_jobs(backend_name, jobs):
     """One task of the HInit/HRest stage: a model's pending tool runs, in order.
 
@@ -517,10 +536,26 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     report["log_prob_per_frame"] = float(line.split("=")[-1].split()[0])
                 except ValueError:
                     pass
+    train_stats = _train_stats(corpus_dir, manifest, train)
+    manifest = dict(manifest)
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [last] + params)
+    if stages.done("tune", tune_key, [j("tuning.json")]):
+        with open(j("tuning.json"), encoding="utf-8") as f:
+            tuning = json.load(f)
+        report["tune"] = "skipped"
+    else:
+        tuning = _tune_stage(last, manifest, corpus_dir, train_stats, report)
+        if tuning is not None:
+            with atomic_write(j("tuning.json"), "w") as f:
+                json.dump(tuning, f, indent=1)
+            stages.mark("tune", tune_key, report["tune"])
+    if tuning is not None:
+        manifest["tuning"] = {k: tuning[k] for k in ("shrinkage", "input_deltas",
+                                                     "delay_frames", "error_deg")}
     with atomic_write(j("manifest.json"), "w") as f:
         json.dump(manifest, f, indent=1)
     with atomic_write(j("train_stats.json"), "w") as f:
-        json.dump(_train_stats(corpus_dir, manifest, train), f)
+        json.dump(train_stats, f)
     with atomic_write(j("recipe.json"), "w") as f:
         json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
                    "blas_threads": current_threads(), "report": report}, f, indent=1)

@@ -153,7 +153,7 @@ def test_reset_makes_a_rerun_identical(loaded, tiny_model, take):
 def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
     take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
-    rec = make(loaded, past=T, future=T, covariance=covariance)
+    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas="off")
     values, frames = rec.run(take)
     idx = [rec.mapping.index(f.label, f.state) for f in frames]
     means, precisions = rec.mapping.map_sequence(idx, take)
@@ -177,7 +177,7 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
     values2, frames2 = rec.run(nudged)
     assert [(f.label, f.state) for f in frames2] == [(f.label, f.state) for f in frames]
     np.testing.assert_array_equal(values2, values)
-    mapped = make(loaded, past=T, future=T)
+    mapped = make(loaded, past=T, future=T, causal_deltas="off")
     m1, f1 = mapped.run(take)
     m2, f2 = mapped.run(nudged)
     assert [(f.label, f.state) for f in f1] == [(f.label, f.state) for f in f2]
@@ -186,7 +186,9 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
 
 def test_offset_calibration_removes_a_constant_input_shift(loaded, take):
     shift = np.full(take.shape[1], 0.25)                     # radians on every input
-    plain = make(loaded)
+    # the decoder observes the mapping's input here: its own ("phase") input
+    # is calibrated towards the training mean, which `own` changes below
+    plain = make(loaded, decoder_input="mapping")
     base, _ = plain.run(take)
     shifted, _ = plain.run(take + shift)
     assert np.abs(shifted - base).max() > 0.05               # the shift matters
@@ -204,7 +206,7 @@ def test_offset_calibration_removes_a_constant_input_shift(loaded, take):
     mean = np.array(stats["mean"])
     mean[manifest["mask"]["input_static"]] = take[:n].mean(axis=0)
     own = Reconstructor(model_set, manifest, train_mean=mean, calibration="offset",
-                        calibration_seconds=1.0)
+                        calibration_seconds=1.0, decoder_input="mapping")
     c, _ = own.run(take + shift)
     later = slice(n + 20, None)
     np.testing.assert_allclose(c[later], base[later], rtol=0, atol=1e-6)
@@ -315,3 +317,16 @@ def test_reset_after_flush_starts_a_new_take(loaded, take):
     assert rec.flush() == []
     rec.reset()
     assert [f.index for f in rec.push(take[5])] == [0]
+
+
+def test_causal_deltas_add_no_delay_and_central_ones_the_window_reach(loaded):
+    assert make(loaded, causal_deltas="on").delay == 0
+    central = make(loaded, input_deltas=True)
+    assert central.delay == corpus_windows(loaded[1])[1].right > 0
+    with pytest.raises(UsageError, match="choose one"):
+        make(loaded, causal_deltas="on", input_deltas=True)
+
+
+def test_decoder_options_are_checked(loaded):
+    with pytest.raises(UsageError, match="unknown decoder_input"):
+        make(loaded, decoder_input="legs")

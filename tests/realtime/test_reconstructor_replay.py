@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gaitkit.errors import GaitkitError
+from gaitkit.realtime.reconstructor import phase_features
 from gaitkit.synth.mlpg import solve_banded_many
 from gaitkit.synth.reactive import WindowMLPG
 from gaitkit.synth.windows import hts_windows, regression_windows
@@ -13,7 +14,11 @@ from test_reconstructor import loaded, make, take, tiny_model  # noqa: F401  (fi
 SEED = 20261213
 
 OPTIONS = [
-    pytest.param({}, id="paper"),
+    pytest.param({}, id="defaults"),
+    pytest.param({"decoder_input": "mapping", "resync": 0.0, "step_bounds": False,
+                  "shrinkage": 0.0, "causal_deltas": "off"}, id="paper"),
+    pytest.param({"causal_deltas": "on", "shrinkage": 1.0}, id="causal deltas"),
+    pytest.param({"causal_deltas": "on", "calibration": "offset"}, id="causal+offset"),
     pytest.param({"past": 5, "current": 3, "future": 2}, id="P5-C3-F2"),
     pytest.param({"past": 0}, id="P0"),
     pytest.param({"strategy": "fixed-lag", "lag": 2}, id="fixed-lag"),
@@ -103,7 +108,7 @@ def test_window_engine_run_weighted_equals_pushing(windows, pcf):
 def test_viterbi_states_are_the_pushed_decisions(loaded, take):
     rec = make(loaded)
     dec = rec.decoder
-    x = take[:, :]
+    x = phase_features(rec._phase_calibration.apply_all(take))
     fast = dec.viterbi_states(x)
     dec.reset()
     np.testing.assert_array_equal(fast, [dec.push(row).index for row in x])

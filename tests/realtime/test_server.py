@@ -223,7 +223,7 @@ def test_config_values(key, value, expected):
     ("future", 1.5, "whole number"), ("lag", "x", "lag takes a whole number in 0..60 frames"),
     ("mapping", 2, "mapping takes on/off"), ("strategy", 3, "unknown strategy 3"),
     ("input_deltas", "maybe", "input_deltas takes on/off"),
-    ("shrinkage", -0.5, r"shrinkage must be within 0\.\.1e\+06"),
+    ("shrinkage", -1.5, r"shrinkage must be within -1\.\.1e\+06"),
     ("shrinkage", "x", "shrinkage takes a number"), ("shrinkage", True, "shrinkage takes a number"),
     ("shrinkage", float("nan"), "shrinkage takes a number"),
 ])
