@@ -153,8 +153,8 @@ def main(argv=None):
         sent = n * model_bytes + task_bytes + len(shards) * acc_bytes
         rows.append((f"{n} worker{'s' if n > 1 else ''} (start-up {start_up:.1f} s)", seconds,
                      client_mb, " / ".join(f"{v:.0f}" for v in peaks.values()), sent))
-    print(f"\n| engine | s / iteration | frames/s | vs in process | client growth MB "
-          f"| worker peak MB | bytes sent |")
+    print("\n| engine | s / iteration | frames/s | vs in process | client growth MB "
+          "| worker peak MB | bytes sent |")
     print("|---|---|---|---|---|---|---|")
     for name, seconds, client_mb, workers, sent in rows:
         print(f"| {name} | {seconds:.1f} | {n_frames / seconds:,.0f} | {base / seconds:.2f}x "
@@ -162,15 +162,19 @@ def main(argv=None):
     per_core = n_frames / base
     print(f"\nbit-identical accumulators on every engine; load average "
           f"{os.getloadavg()[0]:.2f} at the end")
+    multi = [(int(w), r) for w, r in zip([w for w in args.workers.split(",") if w], rows[1:])
+             if int(w) > 1]
+    if not multi:
+        return
+    n, (_, seconds, *_rest) = multi[-1]
+    eff = base / seconds / n            # parallel efficiency measured at n workers
     hours100 = 100 * 3600 * FPS
     print(f"100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration at the measured "
-          f"{per_core:,.0f} frames/s per core, with the measured 2-worker efficiency "
-          f"{(base / rows[-1][1]) / 2:.2f}:")
-    eff = (base / rows[-1][1]) / 2
+          f"{per_core:,.0f} frames/s of one core and the efficiency {eff:.2f} measured "
+          f"with {n} workers:")
     for cores in (1, 8, 64):
         t = hours100 / (per_core * (cores * eff if cores > 1 else 1))
         print(f"  {cores:2d} cores: {t / 60:.1f} min")
-
 
 if __name__ == "__main__":
     main()
