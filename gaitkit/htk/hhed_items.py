@@ -5,13 +5,22 @@ parses the forms that select HMMs, states, streams and mixtures (HTK's
 item types ``h``, ``s``, ``p`` and ``m``)::
 
     itemList = "{" itemSet { "," itemSet } "}"
-    itemSet  = hmmName [ "." "state" "[" intRange "]"
-                        [ "." "stream" "[" intRange "]" ] [ "." "mix" [ "[" intRange "]" ] ] ]
+    itemSet  = hmmName [ "." "transP" | "." "state" "[" intRange "]"
+                        [ "." "stream" "[" intRange "]" ]
+                        [ "." "mix" [ "[" intRange "]" [ "." ( "mean" | "cov" ) ] ] ] ]
     hmmName  = pattern | "(" pattern { "," pattern } ")"
     intRange = int [ "-" int ] { "," int [ "-" int ] }
 
 Patterns match the logical model names with ``*`` (any run) and ``?``
 (one character).  A state without ``.stream`` means all its streams.
+A ``.mix[...]`` item names only live components (weight above MINMIX).
+
+HTK builds its item list by prepending each item it finds, so the order
+matters where an edit keeps "the first item" (``TI`` of transitions or
+mixtures): :func:`parse_item_list` with ``htk_order=True`` gives HTK's
+order (the last item set first; models in the order their names are
+written, a wildcard's matches in HTK's hash-table order; within a model
+the highest state, stream and component first).
 """
 from __future__ import annotations
 
@@ -20,6 +29,9 @@ import re
 from dataclasses import dataclass
 
 from gaitkit.errors import UsageError
+from gaitkit.htk.mmf_write import htk_hash
+
+_MINMIX = 1.0e-5
 
 __all__ = ["Item", "parse_item_list"]
 
@@ -30,8 +42,10 @@ class Item:
 
     Attributes
     ----------
-    kind : {"h", "s", "p", "m"}
-        Model, state, stream (the mixture set of a stream), or mixture.
+    kind : {"h", "t", "s", "p", "m", "u", "c"}
+        Model, transition matrix, state, stream (the mixture set of a
+        stream), mixture component, a component's mean, or its covariance
+        (``~v`` for a diagonal one, ``~i`` for a full one).
     model : str
         Logical model name.
     state : int or None
@@ -116,19 +130,37 @@ class _Parser:
             return pats
         return [self.take()]
 
-    def item_set(self, model_set, out):
+    def models(self, model_set, patterns):
+        """The logical models the patterns match (HTK: each pattern in turn)."""
+        rank = {n: i for i, n in enumerate(model_set.hmms)}
+        found = []
+        for pat in patterns:
+            if "*" in pat or "?" in pat:
+                # HTK scans its macro hash table: bucket by bucket, newest first
+                hits = [n for n in model_set.hmms if fnmatch.fnmatchcase(n, pat)]
+                found.extend(sorted(hits, key=lambda n: (htk_hash(n), -rank[n])))
+            elif pat in model_set.hmms:
+                found.append(pat)
+        return found
+
+    def item_set(self, model_set, htk_order):
+        """The items of one item set, each model's in ascending order."""
         patterns = self.names()
-        models = [n for n in model_set.hmms if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
+        models = self.models(model_set, patterns)
+        if not htk_order:
+            models = list(dict.fromkeys(models))
         if not models:
             raise UsageError(f"{self.where}: no model matches {'/'.join(patterns)!r}")
+        per_model = [[] for _ in models]
         if self.peek() != ".":
-            out.extend(Item("h", n) for n in models)
-            return
+            return [[Item("h", n)] for n in models]
         self.take(".")
         what = self.take()
+        if what == "transP":
+            return [[Item("t", n)] for n in models]
         if what != "state":
-            raise UsageError(f"{self.where}: item list {self.text!r}: only .state[...] items are "
-                             f"supported by gaitkit, found .{what}")
+            raise UsageError(f"{self.where}: item list {self.text!r}: .state[...] or .transP "
+                             f"expected, found .{what}")
         states = self.int_range()
         streams = None
         want = "s"
@@ -147,7 +179,14 @@ class _Parser:
             if self.peek() == "[":
                 mixes = self.int_range()
                 want = "m"
-        for name in models:
+                if self.peek() == ".":
+                    self.take(".")
+                    what = self.take()
+                    if what not in ("mean", "cov"):
+                        raise UsageError(f"{self.where}: item list {self.text!r}: expected "
+                                         f".mean or .cov, found .{what}")
+                    want = "u" if what == "mean" else "c"
+        for name, out in zip(models, per_model):
             hmm = model_set.hmms[name]
             for s in states:
                 if not 2 <= s <= hmm.num_states - 1:
@@ -163,27 +202,41 @@ class _Parser:
                                          f"{name!r}")
                     if want == "p":
                         out.append(Item("p", name, s, st))
-                    else:
-                        n_mix = len(hmm.states[s - 2].streams[st - 1].mixtures)
-                        out.extend(Item("m", name, s, st, m) for m in mixes if 1 <= m <= n_mix)
+                        continue
+                    mixtures = hmm.states[s - 2].streams[st - 1].mixtures
+                    out.extend(Item(want, name, s, st, m) for m in mixes
+                               if 1 <= m <= len(mixtures)
+                               and mixtures[m - 1].weight > _MINMIX)
+        return per_model
 
 
-def parse_item_list(text: str, model_set, *, where="item list") -> list:
-    """The items of `model_set` that an HHEd item list names, in order.
+def parse_item_list(text: str, model_set, *, where="item list", htk_order=False) -> list:
+    """The items of `model_set` that an HHEd item list names.
+
+    Parameters
+    ----------
+    text : str
+        The item list, e.g. ``"{(L,R).state[2]}"``.
+    model_set : ModelSet
+    where : str
+        Place named in errors (``script:line``).
+    htk_order : bool
+        Return HTK's order (see the module notes) instead of the order of
+        reading (each model once).
 
     Raises
     ------
     UsageError
         Syntax errors, patterns matching no model, indices out of range,
-        item kinds gaitkit does not support (``transP``, ``mean`` ...).
+        item kinds gaitkit does not support (``dur``, ``weights`` ...).
     """
     p = _Parser(text, where)
-    out = []
+    sets = []
     braced = p.peek() == "{"
     if braced:
         p.take("{")
     while True:
-        p.item_set(model_set, out)
+        sets.append(p.item_set(model_set, htk_order))
         if p.peek() == ",":
             p.take(",")
             continue
@@ -192,4 +245,7 @@ def parse_item_list(text: str, model_set, *, where="item list") -> list:
         p.take("}")
     if p.peek() is not None:
         raise UsageError(f"{where}: unexpected {p.peek()!r} after the item list {text!r}")
-    return out
+    if htk_order:
+        return [it for per_model in reversed(sets) for items in per_model
+                for it in reversed(items)]
+    return [it for per_model in sets for items in per_model for it in items]

@@ -96,11 +96,11 @@ def test_binary_output(mmf_dir, tmp_path):
 
 def test_edit_command_is_refused(mmf_dir, tmp_path):
     script = tmp_path / "ti.hed"
-    script.write_text("\nTI T_all {*.transP}\n")
+    script.write_text("\nCL tri.list\n")
     result = _hhed("-H", mmf_dir / "diag/hmm0/hmmdefs", "-w", tmp_path / "x", script,
                    mmf_dir / "lists/models.list")
     assert result.exit_code == 2
-    assert "ti.hed:2: HHEd command TI is not supported by gaitkit" in result.output
+    assert "ti.hed:2: HHEd command CL is not supported by gaitkit" in result.output
     assert not (tmp_path / "x").exists()
     with pytest.raises(UsageError, match=r"unknown HHEd command ZZ"):
         script.write_text("ZZ 1\n")

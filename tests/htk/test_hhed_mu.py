@@ -131,7 +131,8 @@ def test_mu_through_an_edit_script(fixtures_dir, tmp_path):
     (2, "{L.state[9].mix}", "state 9 out of range"),
     (2, "{L.state[2-].mix}", "number or range expected"),
     (2, "{L.state[2].mix", "ends early"),
-    (2, "{L.transP}", "only .state"),
+    (2, "{L.transP}", "MU needs stream items"),
+    (2, "{L.dur}", ".state\\[...\\] or .transP expected"),
 ])
 def test_mu_argument_errors(diag, target, items, message):
     with pytest.raises(UsageError, match=message):
