@@ -6,10 +6,15 @@ Gaussian-occupancy threshold (statistics where ``log gamma > -f``; 10), ``-m N``
 (N > 0: write the accumulators of this shard to ``-M``/HER<N>.acc and stop;
 0: merge the accumulator files given and update), ``-s f`` statistics
 file, ``-t f [i l]`` backward beam, ``-u tmvw`` what to update, ``-v f``
-minimum variance (also turns variance flooring on), ``-w f`` (accepted;
-single-Gaussian states have no weights), ``-B`` binary output, ``-H``
-model files, ``-I`` MLFs, ``-L`` label directory, ``-X`` label extension,
-``-M`` output directory, and the standard ``-A -C -D -S -T``.
+minimum variance (also turns variance flooring on), ``-w f`` mixture
+weight floor (``f`` times MINMIX, 1e-5; the other weights scaled to sum to
+one), ``-B`` binary output, ``-H`` model files, ``-I`` MLFs, ``-L`` label
+directory, ``-X`` label extension, ``-M`` output directory, and the
+standard ``-A -C -D -S -T``.  States with mixtures are re-estimated
+component by component (weights, means, covariances; ``-u tmvw``).
+Refused by name: ``-d`` and ``-x`` (models are loaded from MMFs with
+``-H``), ``-o`` (saved as MMFs in ``-M``), ``-h`` (no adaptation
+statistics), and ``-p`` with mixture models.
 """
 from __future__ import annotations
 

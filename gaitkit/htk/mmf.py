@@ -396,7 +396,8 @@ class _Loader:
         n_streams = len(widths)
         n_mix = [1] * n_streams
         if tok.is_kw("NUMMIXES"):
-            n_mix = self.sc.read_ints(n_streams, tok.binary, "<NUMMIXES>")
+            # HTK reads and writes the component counts as int32 in binary
+            n_mix = self.sc.read_ints(n_streams, tok.binary, "<NUMMIXES>", int32=True)
             if min(n_mix) < 1:
                 raise self.error(f"{what}: <NUMMIXES> must be positive, got {n_mix}", tok.pos)
             self.advance()

@@ -56,6 +56,7 @@ _WS = re.compile(rb"[ \t\n\r\f\v]*")
 _INT = re.compile(rb"[ \t\n\r\f\v]*([-+]?[0-9]+)")
 _FLOAT = re.compile(rb"[ \t\n\r\f\v]*([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)")
 _BE_I2 = np.dtype(">i2")
+_BE_I4 = np.dtype(">i4")
 _BE_F4 = np.dtype(">f4")
 
 
@@ -225,13 +226,17 @@ class Scanner:
         return out.decode("utf-8", "surrogateescape")
 
     # ------------------------------------------------------------ numbers
-    def read_ints(self, count: int, binary: bool, what: str) -> list:
-        """`count` integers: big-endian int16 if `binary`, else text."""
+    def read_ints(self, count: int, binary: bool, what: str, *, int32: bool = False) -> list:
+        """`count` integers: big-endian int16 if `binary`, else text.
+
+        `int32`: the binary form is int32 (HTK writes ``<NUMMIXES>`` so).
+        """
         if binary:
-            end = self.pos + 2 * count
+            dtype, kind = (_BE_I4, "int32") if int32 else (_BE_I2, "int16")
+            end = self.pos + dtype.itemsize * count
             if end > len(self.data):
-                raise self.error(f"file ends inside {what} ({count} int16 expected)")
-            vals = np.frombuffer(self.data, _BE_I2, count, self.pos)
+                raise self.error(f"file ends inside {what} ({count} {kind} expected)")
+            vals = np.frombuffer(self.data, dtype, count, self.pos)
             self.pos = end
             return [int(v) for v in vals]
         out = []

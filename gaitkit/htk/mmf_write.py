@@ -154,6 +154,9 @@ class _Binary:
     def ints(self, values):
         self.parts.append(np.asarray(values, dtype=">i2").tobytes())
 
+    def ints32(self, values):
+        self.parts.append(np.asarray(values, dtype=">i4").tobytes())
+
     def floats(self, values):
         self.parts.append(np.asarray(values, dtype=np.float64).astype(">f4").tobytes())
 
@@ -290,7 +293,10 @@ class _Writer:
         n_mix = [len(s.mixtures) for s in st.streams]
         if any(m > 1 for m in n_mix):
             o.sym("NUMMIXES")
-            o.ints(n_mix)
+            if o.binary:
+                o.ints32(n_mix)     # HTK writes the component counts as int32
+            else:
+                o.ints(n_mix)
             o.nl()
         if st.stream_weights is not None:
             self.vector("w", "SWEIGHTS", st.stream_weights)

@@ -35,6 +35,7 @@ from gaitkit.htk.session import Session, data_files, frames_of
 from gaitkit.train.driver import TrainOptions, check_covariances, check_out_dir, \
     update_flags_switch
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
+from gaitkit.train.mixture import collect_mixtures, update_mixtures
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -243,8 +244,13 @@ class HERestOptions(TrainOptions):
         ``-u`` (``tmvw``).
     min_variance : float, optional
         ``-v``: minimum variance; also turns variance flooring on.
+    model_dir, out_ext, in_ext, speaker_mask : str, optional
+        ``-d``, ``-o``, ``-x``, ``-h``: declared so that they are refused by
+        name (gaitkit works on MMFs and collects no adaptation statistics).
     weight_floor : float, optional
-        ``-w`` (accepted; single-Gaussian states have no weights).
+        ``-w f``: mixture weights are floored at ``f * MINMIX`` (1e-5) and
+        the others scaled to sum to one (no effect on single-Gaussian
+        states).
     hmm_list : str
         The model list file.
     data_files : tuple of str
@@ -266,11 +272,24 @@ class HERestOptions(TrainOptions):
     update_flags: frozenset = update_flags_switch("tmvw")
     min_variance: float | None = switch("v", types=(float,), low=0.0, high=10.0,
                                         help="minimum variance")
-    weight_floor: float | None = switch("w", types=(float,), low=0.0, high=10000.0,
-                                        help="mixture weight floor")
+    weight_floor: float | None = switch("w", types=(float,), low=0.0, high=100000.0,
+                                        help="mixture weight floor, times MINMIX (0)")
+    model_dir: str | None = switch("d", help="refused: load models as MMFs with -H")
+    out_ext: str | None = switch("o", help="refused: models are saved as MMFs in -M")
+    in_ext: str | None = switch("x", help="refused: load models as MMFs with -H")
+    speaker_mask: str | None = switch("h", help="refused: no adaptation statistics")
     hmm_list: str = positional()
     data_files: tuple = positional(rest=True)
 
+
+#: HERest's switches for single-model files and adaptation, which gaitkit
+#: refuses by name (field, switch, why).
+_REFUSED = (
+    ("model_dir", "d", "gaitkit loads the models from MMFs given with -H"),
+    ("out_ext", "o", "gaitkit saves the models as MMFs in -M (no per-model files)"),
+    ("in_ext", "x", "gaitkit loads the models from MMFs given with -H"),
+    ("speaker_mask", "h", "gaitkit's HERest collects no speaker-adaptation statistics"),
+)
 
 _FLAG_NAMES = (("t", "Transitions"), ("m", "Means"), ("v", "Variances"),
                ("w", "MixWeights"))
@@ -362,8 +381,9 @@ def _collected(options, sess, ms, e_step=None):
         for entry, res in zip(entries, results):
             on_utterance(entry, res)
         return acc
-    return collect(ms, utterances(), beam=options.beam, min_log_fwd=options.min_log_fwd,
-                   min_log_occ=-options.min_log_fwd, on_utterance=on_utterance)
+    e_step_here = collect_mixtures if _has_mixtures(ms) else collect
+    return e_step_here(ms, utterances(), beam=options.beam, min_log_fwd=options.min_log_fwd,
+                       min_log_occ=-options.min_log_fwd, on_utterance=on_utterance)
 
 
 def run(options: HERestOptions, out=None, *, e_step=None) -> int:
@@ -389,6 +409,9 @@ def run(options: HERestOptions, out=None, *, e_step=None) -> int:
     """
     if options.hmm_list is None:
         raise UsageError(f"HERest: no model list given; usage: {options.USAGE}")
+    for attr, letter, why in _REFUSED:
+        if getattr(options, attr) is not None:
+            raise UsageError(f"HERest: -{letter} is not supported by gaitkit: {why}")
     sess = Session(options, out)
     flags = options.update_flags
     out_dir = check_out_dir(options.out_dir, "HERest")
@@ -421,6 +444,10 @@ def run(options: HERestOptions, out=None, *, e_step=None) -> int:
             sess.say(f"Pruning-On[{beam[0]:.1f} {beam[1]:.1f} {beam[2]:.1f}]")
         sess.say("")
 
+    mixtures = _has_mixtures(ms)
+    if mixtures and (options.parallel is not None or e_step is not None):
+        raise UsageError("HERest: gaitkit re-estimates mixture models in one process only "
+                         "(-p and sharded E-steps are for single-Gaussian states)")
     if options.parallel == 0:
         acc = _merged_accumulators(options, sess, ms)
     else:
@@ -433,8 +460,12 @@ def run(options: HERestOptions, out=None, *, e_step=None) -> int:
             sess.finish()
             return 0
 
-    report = reestimate(ms, acc, flags=flags, min_examples=options.min_examples,
-                        var_floor=var_floor)
+    if mixtures:
+        report = update_mixtures(ms, acc, flags=flags, min_examples=options.min_examples,
+                                 var_floor=var_floor, weight_floor=options.weight_floor)
+    else:
+        report = reestimate(ms, acc, flags=flags, min_examples=options.min_examples,
+                            var_floor=var_floor)
     index = {name: k for k, name in enumerate(ms.hmms, start=1)}
     for name, n in report.copied:
         warnings.warn(f"HERest: UpdateModels: {name}[{index[name]}] copied: only {n} egs",

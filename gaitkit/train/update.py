@@ -26,7 +26,8 @@ import numpy as np
 from gaitkit.errors import GaitkitWarning
 from gaitkit.train.covariance import invert_covariance, regularised_message
 
-__all__ = ["UpdateReport", "update_model_set", "invert_covariance"]
+__all__ = ["UpdateReport", "update_model_set", "update_gaussian", "update_transitions",
+           "invert_covariance"]
 
 
 @dataclass
@@ -112,83 +113,125 @@ def update_model_set(model_set, acc, *, flags=frozenset("tmv"), min_examples=0,
     for pool in pools.values():
         if not ({"m", "v"} & flags):
             break
-        g, where, ref = pool["g"], pool["where"], pool["ref"]
-        occ, sx, sxx = pool["occ"], pool["sx"], pool["sxx"]
-        if occ <= 0.0:
-            report.unchanged.append(where)
-            warnings.warn(f"{tool}: {where} has no occupancy; its Gaussian is left unchanged",
-                          GaitkitWarning, stacklevel=3)
-            continue
-        new_mean = ref + sx / occ if "m" in flags else ref.copy()
-        d = new_mean - ref
-        floor = _floor_of(var_floor, g.dim)
-        if "v" in flags:
-            if not g.is_full:
-                var = sxx / occ - d * d
-                if floor is not None:
-                    low = var < floor
-                    if low.any():
-                        report.floored_elements += int(low.sum())
-                        report.floored_mixes += 1
-                        var = np.where(low, floor, var)
-                if not np.all(var > 0) or not np.all(np.isfinite(var)):
-                    report.unchanged.append(where)
-                    warnings.warn(f"{tool}: {where}: zero or negative variance "
-                                  f"({int(np.sum(~(var > 0)))} dims) and no floor; "
-                                  "variances left unchanged", GaitkitWarning, stacklevel=3)
-                else:
-                    g.variance = var
-            else:
-                cov = sxx / occ - np.outer(d, d)
-                cov = 0.5 * (cov + cov.T)
-                if floor is not None:
-                    dg = np.diag(cov)
-                    low = dg < floor
-                    if low.any():
-                        report.floored_elements += int(low.sum())
-                        report.floored_mixes += 1
-                        cov[np.diag_indices_from(cov)] = np.where(low, floor, dg)
-                try:
-                    inv, ridge = invert_covariance(cov, floor)
-                except np.linalg.LinAlgError:
-                    report.unchanged.append(where)
-                    warnings.warn(f"{tool}: {where}: covariance is singular; left unchanged",
-                                  GaitkitWarning, stacklevel=3)
-                    inv, ridge = None, None
-                if inv is not None:
-                    if ridge:
-                        report.regularised.append((where, ridge))
-                        warnings.warn(regularised_message(tool, where, ridge,
-                                                          floor_given=floor is not None),
-                                      GaitkitWarning, stacklevel=3)
-                    g.inv_covar = inv
-        if "m" in flags:
-            g.mean = new_mean
-        g.gconst = None
-        g.gconst = g.compute_gconst()
+        update_gaussian(pool["g"], pool["where"], pool["ref"], pool["occ"], pool["sx"],
+                        pool["sxx"], flags=flags, var_floor=var_floor, report=report, tool=tool,
+                        stacklevel=4)
 
-    # transitions, pooled over models sharing a matrix
     if "t" in flags:
-        tpools = {}
-        for hmm, st in updatable:
-            e = tpools.setdefault(id(hmm.trans_mat), [hmm, 0.0, 0.0])
-            e[1] = e[1] + st.trans
-            occ = np.concatenate([[st.trans[0].sum()], st.occ, [0.0]])
-            e[2] = e[2] + occ
-        for hmm, tran, occ in tpools.values():
-            tm = hmm.trans_mat
-            n = tm.shape[0]
-            new = tm.copy()
-            for i in range(n - 1):
-                denom = tran[i].sum() if renormalise else occ[i]
-                if denom <= 0.0:
-                    report.unchanged.append(f"{hmm.name} transitions from state {i + 1}")
-                    warnings.warn(f"{tool}: model {hmm.name!r} state {i + 1} has no "
-                                  "occupancy; its transitions are left unchanged",
-                                  GaitkitWarning, stacklevel=3)
-                    continue
-                row = tran[i] / denom
-                row[tm[i] == 0.0] = 0.0
-                new[i] = row
-            tm[...] = new
+        update_transitions(updatable, renormalise=renormalise, report=report, tool=tool,
+                           stacklevel=4)
     return report
+
+
+def update_gaussian(g, where, ref, occ, sx, sxx, *, flags, var_floor, report, tool,
+                    stacklevel=3) -> None:
+    """Update one Gaussian in place from its statistics (HTK's rules, above).
+
+    Parameters
+    ----------
+    g : Gaussian
+    where : str
+        Named in warnings (``"L[3]"``).
+    ref : ndarray, shape (n,)
+        The reference mean the sums were taken around.
+    occ : float
+        Its occupancy.
+    sx : ndarray, shape (n,)
+        ``sum gamma (x - ref)``.
+    sxx : ndarray, shape (n,) or (n, n)
+        ``sum gamma (x - ref)^2`` or the outer products.
+    flags : frozenset of str
+    var_floor : ndarray, shape (n,), or float, optional
+    report : UpdateReport
+        Counts floored elements, regularised and unchanged parts.
+    tool : str
+    """
+    if occ <= 0.0:
+        report.unchanged.append(where)
+        warnings.warn(f"{tool}: {where} has no occupancy; its Gaussian is left unchanged",
+                      GaitkitWarning, stacklevel=stacklevel)
+        return
+    new_mean = ref + sx / occ if "m" in flags else ref.copy()
+    d = new_mean - ref
+    floor = _floor_of(var_floor, g.dim)
+    if "v" in flags:
+        if not g.is_full:
+            var = sxx / occ - d * d
+            if floor is not None:
+                low = var < floor
+                if low.any():
+                    report.floored_elements += int(low.sum())
+                    report.floored_mixes += 1
+                    var = np.where(low, floor, var)
+            if not np.all(var > 0) or not np.all(np.isfinite(var)):
+                report.unchanged.append(where)
+                warnings.warn(f"{tool}: {where}: zero or negative variance "
+                              f"({int(np.sum(~(var > 0)))} dims) and no floor; "
+                              "variances left unchanged", GaitkitWarning, stacklevel=stacklevel)
+            else:
+                g.variance = var
+        else:
+            cov = sxx / occ - np.outer(d, d)
+            cov = 0.5 * (cov + cov.T)
+            if floor is not None:
+                dg = np.diag(cov)
+                low = dg < floor
+                if low.any():
+                    report.floored_elements += int(low.sum())
+                    report.floored_mixes += 1
+                    cov[np.diag_indices_from(cov)] = np.where(low, floor, dg)
+            try:
+                inv, ridge = invert_covariance(cov, floor)
+            except np.linalg.LinAlgError:
+                report.unchanged.append(where)
+                warnings.warn(f"{tool}: {where}: covariance is singular; left unchanged",
+                              GaitkitWarning, stacklevel=stacklevel)
+                inv, ridge = None, None
+            if inv is not None:
+                if ridge:
+                    report.regularised.append((where, ridge))
+                    warnings.warn(regularised_message(tool, where, ridge,
+                                                      floor_given=floor is not None),
+                                  GaitkitWarning, stacklevel=stacklevel)
+                g.inv_covar = inv
+    if "m" in flags:
+        g.mean = new_mean
+    g.gconst = None
+    g.gconst = g.compute_gconst()
+
+
+def update_transitions(updatable, *, renormalise, report, tool, stacklevel=3) -> None:
+    """Update the transition matrices of `updatable`, pooled over shared matrices.
+
+    Parameters
+    ----------
+    updatable : sequence of (HMM, stats)
+        Each stats object has ``trans`` (N, N) and ``occ`` (E,).
+    renormalise : bool
+        Divide by the row's count total (HInit/HRest) rather than by the
+        state occupancy (HERest).
+    report : UpdateReport
+    tool : str
+    """
+    tpools = {}
+    for hmm, st in updatable:
+        e = tpools.setdefault(id(hmm.trans_mat), [hmm, 0.0, 0.0])
+        e[1] = e[1] + st.trans
+        occ = np.concatenate([[st.trans[0].sum()], st.occ, [0.0]])
+        e[2] = e[2] + occ
+    for hmm, tran, occ in tpools.values():
+        tm = hmm.trans_mat
+        n = tm.shape[0]
+        new = tm.copy()
+        for i in range(n - 1):
+            denom = tran[i].sum() if renormalise else occ[i]
+            if denom <= 0.0:
+                report.unchanged.append(f"{hmm.name} transitions from state {i + 1}")
+                warnings.warn(f"{tool}: model {hmm.name!r} state {i + 1} has no "
+                              "occupancy; its transitions are left unchanged",
+                              GaitkitWarning, stacklevel=stacklevel)
+                continue
+            row = tran[i] / denom
+            row[tm[i] == 0.0] = 0.0
+            new[i] = row
+        tm[...] = new

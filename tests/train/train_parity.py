@@ -70,3 +70,27 @@ def iteration_log_probs(text):
     """Per-iteration averages from an HInit ("Average LogP") or HRest trace."""
     return [float(v) for v in re.findall(r"(?:Average LogP =|Ave LogProb at iter \d+ =)\s*(\S+)",
                                          text)]
+
+
+def mixture_errors(ours, theirs, sd):
+    """As :func:`model_errors` over every component, plus the weights (abs).
+
+    Components are matched by position; both sets must have the same
+    number in every state.
+    """
+    err = {"trans": 0.0, "mean": 0.0, "var": 0.0, "weight": 0.0}
+    for name in theirs.hmms:
+        a, b = ours[name], theirs[name]
+        err["trans"] = max(err["trans"], float(np.max(np.abs(a.trans_mat - b.trans_mat))))
+        for sa, sb in zip(a.states, b.states):
+            mixes_a, mixes_b = sa.streams[0].mixtures, sb.streams[0].mixtures
+            if len(mixes_a) != len(mixes_b):
+                raise AssertionError(f"{name}: {len(mixes_a)} components, HTK {len(mixes_b)}")
+            for ma, mb in zip(mixes_a, mixes_b):
+                err["weight"] = max(err["weight"], abs(ma.weight - mb.weight))
+                ga, gb = ma.gaussian, mb.gaussian
+                err["mean"] = max(err["mean"], float(np.max(np.abs(ga.mean - gb.mean) / sd)))
+                ca, cb = ga.covariance(), gb.covariance()
+                s = np.sqrt(np.diag(cb))
+                err["var"] = max(err["var"], float(np.max(np.abs(ca - cb) / np.outer(s, s))))
+    return err
