@@ -117,11 +117,11 @@ class StateScorer:
             single = np.array_equal(comp_pdf, np.arange(self.n_pdfs)) and \
                 np.allclose(log_w, 0.0, atol=0.0)
             self.streams.append((cols, bank, comp_pdf, np.asarray(log_w), sweights, single))
-        if arithmetic == "htk" and not (len(self.streams) == 1 and self.streams[0][5]
+        if arithmetic == "htk" and not (len(self.streams) == 1
                                         and self.n_dims == total
                                         and np.all(self.streams[0][4] == 1.0)):
-            raise GaitkitError("HTK arithmetic is only emulated for single-Gaussian, "
-                               "single-stream models scored on all dimensions")
+            raise GaitkitError("HTK arithmetic is only emulated for single-stream models "
+                               "scored on all dimensions")
 
     def _observed(self, x):
         x = np.asarray(x, dtype=np.float64)
@@ -174,25 +174,55 @@ class StateScorer:
             self._pairs = (i, j)
         ii, jj = self._pairs
         for p, state in enumerate(self.pdfs):
-            g = state.gaussian
-            mean = g.mean.astype(f32)
-            gconst = f32(g.log_norm())
-            for a in range(0, T, chunk):
-                xmm = x[a:a + chunk] - mean
-                if g.is_full:
-                    inv = g.inv_covar.astype(f32)
-                    terms = (xmm[:, ii] * xmm[:, jj]) * inv[ii, jj]
-                    off = np.add.accumulate(terms, axis=1, dtype=f32)[:, -1] * f32(2)
-                    diag = (xmm * xmm) * np.diag(inv)
-                    seq = np.concatenate([off[:, None], diag], axis=1)
-                    total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1] + gconst
-                else:
-                    var = g.variance.astype(f32)
-                    terms = (xmm * xmm) / var
-                    seq = np.concatenate([np.full((len(xmm), 1), gconst, dtype=f32), terms],
-                                         axis=1)
-                    total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1]
-                out[a:a + chunk, p] = (-0.5 * total.astype(np.float64)).astype(f32)
+            if len(state.streams[0].mixtures) > 1:
+                out[:, p] = self._htk_mixture(x, state.streams[0].mixtures, chunk)
+                continue
+            out[:, p] = self._htk_component(x, state.gaussian, chunk)
+        return out
+
+    def _htk_mixture(self, x, mixtures, chunk):
+        """HTK's SOutP of a mixture: ``LAdd`` of ``log w + MOutP`` over the live
+        components (weight above MINMIX), ``LAdd`` ignoring a term more than
+        -log(-LZERO) (about 23) below the other; stored in float32."""
+        min_log_exp = -math.log(1.0e10)
+        total = None
+        for mix in mixtures:
+            w = float(np.float32(mix.weight))
+            if not w > 1.0e-5:
+                continue
+            term = float(np.float32(math.log(w))) + self._htk_component(x, mix.gaussian, chunk)
+            if total is None:
+                total = term
+                continue
+            hi, lo = np.maximum(total, term), np.minimum(total, term)
+            diff = lo - hi
+            total = np.where(diff < min_log_exp, hi, hi + np.log1p(np.exp(diff)))
+        return total.astype(np.float32).astype(np.float64)
+
+    def _htk_component(self, x, g, chunk):
+        """HTK's MOutP of one Gaussian for every frame, in float32 (HTK's order)."""
+        f32 = np.float32
+        T = x.shape[0]
+        ii, jj = self._pairs
+        out = np.empty(T)
+        mean = g.mean.astype(f32)
+        gconst = f32(g.log_norm())
+        for a in range(0, T, chunk):
+            xmm = x[a:a + chunk] - mean
+            if g.is_full:
+                inv = g.inv_covar.astype(f32)
+                terms = (xmm[:, ii] * xmm[:, jj]) * inv[ii, jj]
+                off = np.add.accumulate(terms, axis=1, dtype=f32)[:, -1] * f32(2)
+                diag = (xmm * xmm) * np.diag(inv)
+                seq = np.concatenate([off[:, None], diag], axis=1)
+                total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1] + gconst
+            else:
+                var = g.variance.astype(f32)
+                terms = (xmm * xmm) / var
+                seq = np.concatenate([np.full((len(xmm), 1), gconst, dtype=f32), terms],
+                                     axis=1)
+                total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1]
+            out[a:a + chunk] = (-0.5 * total.astype(np.float64)).astype(f32)
         return out
 
 
