@@ -77,8 +77,9 @@ def test_herest_weight_floor_raises_the_light_components(train_root, hhed_dir, t
     for hmm in ours:
         for state in hmm.states:
             w = np.array([m.weight for m in state.streams[0].mixtures])
-            # a weight just above the floor is then scaled down a little, as in HTK
-            assert w.min() >= 0.99 * float(np.float32(0.2))
+            # a weight just above the floor is then scaled down by the others'
+            # share (HTK's FloorMixes; HERest's own file has 0.1943544)
+            assert w.min() >= 0.9 * float(np.float32(0.2))
             np.testing.assert_allclose(w.sum(), 1.0, rtol=0, atol=1e-5)
             floored += int(np.sum(w == float(np.float32(0.2))))
     assert floored > 0
