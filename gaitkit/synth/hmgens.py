@@ -378,14 +378,18 @@ def durations_from_transitions(labels, model_set) -> list:
 # -------------------------------------------------------------- generation
 
 def _stream_gaussian(state, streams):
-    """HTS's choice per stream (largest weight), concatenated over `streams`."""
+    """HTS's choice per stream (largest weight, the last of equal ones),
+    concatenated over `streams`."""
     means, vars_, invs = [], [], []
     full = False
     for s in streams:
         if s >= len(state.streams):
             raise GaitkitError(f"state has {len(state.streams)} streams, PdfStream needs {s + 1}")
-        mix = max(state.streams[s].mixtures, key=lambda m: m.weight)
-        g = mix.gaussian
+        # HTS keeps the heaviest component, the last of equal weights (its
+        # test is ">="); after MU 2 both halves weigh 0.5 and the second wins
+        mixes = state.streams[s].mixtures
+        best = max(range(len(mixes)), key=lambda m: (np.float32(mixes[m].weight), m))
+        g = mixes[best].gaussian
         means.append(g.mean)
         if g.is_full:
             full = True

@@ -168,3 +168,17 @@ def test_trace_2_prints_the_durations(synth_dir, tmp_path, capsys):
             "lists/models.list", "lists/models.list", t]
     out = _run(argv, capsys)
     assert out == (synth_dir / "hts/gen_dur" / f"{t}.dur").read_text()
+
+
+def test_mixture_model_generates_from_the_component_hmgens_keeps(fixtures_dir, tmp_path,
+                                                                 monkeypatch, capsys):
+    """MU 2 halves both weights: HMGenS keeps the last of the heaviest."""
+    monkeypatch.chdir(fixtures_dir / "synth")
+    ref = fixtures_dir / "hhed/hts/gen_mix2"
+    argv = ["-A", "-D", "-T", "1", "-C", "hts/hmgens.cfg", "-s", "-c", "0", "-f", "333333",
+            "-H", str(fixtures_dir / "hhed/hts/mix2_hhed/hmmdefs"), "-I", "hts/align/states.mlf",
+            "-X", "rec", "-M", str(tmp_path), "lists/models.list", f"hts/cmp/{TAKES[0]}"]
+    log = _run(argv, capsys)
+    assert (tmp_path / f"{TAKES[0]}.par").read_bytes() == \
+        (ref / f"{TAKES[0]}.par").read_bytes()
+    _same_log(log, ref / "hmgens.log")
