@@ -29,7 +29,8 @@ from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
 from gaitkit.htk.args import switch
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
+    load_segments, model_summary, refuse_mixtures, say_regularised, start_prototype_run, \
+    update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.covariance import invert_covariance, regularised_message
@@ -190,6 +191,7 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         Fewer than `min_segments` segments.
     """
     hmm = model_set[name]
+    refuse_mixtures(hmm, tool)
     if var_floor is None:
         var_floor = DEFAULT_MIN_VAR
     if len(segments) < min_segments:

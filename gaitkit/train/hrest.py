@@ -20,7 +20,8 @@ from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.htk.args import switch
 from gaitkit.htk.mmf import write_mmf
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
+    load_segments, model_summary, refuse_mixtures, say_regularised, start_prototype_run, \
+    update_flags_switch
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
@@ -127,6 +128,7 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         Too few segments, or none usable.
     """
     hmm = model_set[name]
+    refuse_mixtures(hmm, tool)
     if len(segments) < min_segments:
         what = f"label {label!r}" if label is not None else f"model {name!r}"
         raise GaitkitError(f"{tool}: only {len(segments)} training segments of {what} "

@@ -8,6 +8,8 @@ import pytest
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.train.herest import HERestOptions, run
+from gaitkit.train.hinit import hinit
+from gaitkit.train.hrest import hrest
 from gaitkit.train.mixture import (MixturePreparedSet, collect_mixtures, update_mixtures,
                                    _floor_weights)
 
@@ -150,3 +152,12 @@ def test_herest_refuses_parallel_mode_on_mixtures(fixtures_dir, tmp_path):
          str(root / "lists/models.list"), str(root / "param/USER_D_A/dataset-1_walk_sad_001.htk")])
     with pytest.raises(UsageError, match="mixture models in one process only"):
         run(options, out=io.StringIO())
+
+
+@pytest.mark.parametrize("trainer, tool", [(hinit, "HInit"), (hrest, "HRest")])
+def test_hinit_and_hrest_refuse_mixture_states_by_name(trainer, tool):
+    ms = _model_set()
+    segments = [np.zeros((5, 2))] * 3
+    with pytest.raises(GaitkitError, match=f"{tool}: model 'a' state 2 has 2 mixture "
+                                           f"components; gaitkit's {tool} trains"):
+        trainer(ms, "a", segments)
