@@ -400,6 +400,11 @@ class _Loader:
             n_mix = self.sc.read_ints(n_streams, tok.binary, "<NUMMIXES>", int32=True)
             if min(n_mix) < 1:
                 raise self.error(f"{what}: <NUMMIXES> must be positive, got {n_mix}", tok.pos)
+            if max(n_mix) > 32767:
+                # as the text form's 16-bit counts; a damaged int32 must not
+                # make a billion empty components
+                raise self.error(f"{what}: <NUMMIXES> {max(n_mix)} is more than 32767",
+                                 tok.pos)
             self.advance()
         weights = None
         tok = self.tok

@@ -89,8 +89,8 @@ class PrototypeOptions(TrainOptions):
 def refuse_mixtures(hmm, tool) -> None:
     """Stop with an error naming the state if `hmm` has a mixture state.
 
-    gaitkit's HInit and HRest train single-Gaussian states; mixtures are
-    grown with HHEd ``MU`` and re-estimated with HERest (HTK's recipe).
+    gaitkit's HInit trains single-Gaussian states; mixtures are grown with
+    HHEd ``MU`` and re-estimated with HRest or HERest (HTK's recipe).
     """
     for k, state in enumerate(hmm.states):
         n_mix = [len(s.mixtures) for s in state.streams]
@@ -98,7 +98,7 @@ def refuse_mixtures(hmm, tool) -> None:
             raise GaitkitError(f"{tool}: model {hmm.name!r} state {k + 2} has {max(n_mix)} "
                                f"mixture components; gaitkit's {tool} trains single-Gaussian "
                                "states (grow mixtures with HHEd MU and re-estimate them "
-                               "with HERest)")
+                               "with HRest or HERest)")
 
 
 def check_out_dir(out_dir, tool):
@@ -167,7 +167,7 @@ def load_segments(options: TrainOptions, files, hmm, label, tool):
     segs = []
     for entry in entries:
         frames, samp_period = frames_of(entry)
-        if frames.shape[1] != hmm.states[0].gaussian.dim:
+        if frames.shape[1] != hmm.states[0].streams[0].mixtures[0].gaussian.dim:
             raise GaitkitError(f"{tool}: {entry.physical} has {frames.shape[1]} dims, the "
                                f"model {hmm.states[0].gaussian.dim}")
         labels = source.transcription(entry).labels if source is not None else []

@@ -38,6 +38,7 @@ from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_ba
 from gaitkit.train.mixture import collect_mixtures, update_mixtures
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
+from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["PreparedSet", "accumulate_utterance", "collect", "reestimate",
            "UtteranceResult", "MIN_LOG_FWD", "MIN_LOG_OCC", "HERestOptions", "run",
@@ -98,15 +99,6 @@ class PreparedSet:
             if len(self._composites) < 4096:
                 self._composites[key] = comp
         return comp
-
-
-@dataclass
-class UtteranceResult:
-    """One utterance's outcome: ``log P`` and its frame count (or skipped)."""
-    log_prob: float
-    n_frames: int
-    skipped: bool = False
-    beam_used: float | None = None
 
 
 def accumulate_utterance(acc: Accumulators, prepared: PreparedSet, frames, names, *,

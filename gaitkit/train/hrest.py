@@ -20,9 +20,9 @@ from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.htk.args import switch
 from gaitkit.htk.mmf import write_mmf
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, refuse_mixtures, say_regularised, start_prototype_run, \
-    update_flags_switch
+    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
+from gaitkit.train.mixture import rest_mixtures
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -114,7 +114,8 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         ``varFloor1``; default no floor (HRest's minimum variance 0).
     max_iter, epsilon : ``-i``, ``-e``
     flags : frozenset
-        ``-u`` (default ``tmv`` as HTK: mixture weights only with w).
+        ``-u`` (``w``: the weights of mixture states; the tool's default is
+        ``tmvw`` as HRest's).
     min_segments : int
         ``-m``.
     echo : callable(str), optional
@@ -128,7 +129,6 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         Too few segments, or none usable.
     """
     hmm = model_set[name]
-    refuse_mixtures(hmm, tool)
     if len(segments) < min_segments:
         what = f"label {label!r}" if label is not None else f"model {name!r}"
         raise GaitkitError(f"{tool}: only {len(segments)} training segments of {what} "
@@ -136,6 +136,10 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     say = echo or (lambda s: None)
     single = ModelSet(model_set.options, {name: hmm}, model_set.macros)
     result = HRestResult()
+    if any(len(st.streams[0].mixtures) > 1 for st in hmm.states):
+        return rest_mixtures(single, name, segments, result, var_floor=var_floor,
+                             max_iter=max_iter, epsilon=epsilon, flags=flags, say=say,
+                             tool=tool)
     comp = Composite([hmm], [np.arange(len(hmm.states))])
     old_p = None
     it = 0
@@ -233,7 +237,7 @@ class HRestOptions(PrototypeOptions):
     min_segments : int
         ``-m``: minimum number of segments.
     update_flags : frozenset of str
-        ``-u``: what to update (``tmv``).
+        ``-u``: what to update (``tmvw``).
     min_variance : float, optional
         ``-v``: the variance floor without a ``~v varFloor1`` macro (None: 0).
     """
@@ -244,7 +248,8 @@ class HRestOptions(PrototypeOptions):
     max_iter: int = switch("i", 20, types=(int,), low=1, help="maximum iterations")
     segment_label: str | None = switch("l", help="segment label")
     min_segments: int = switch("m", 3, types=(int,), low=1, help="minimum number of segments")
-    update_flags: frozenset = update_flags_switch("tmv")
+    # HRest's default is tmvw (the weights of mixture states are re-estimated)
+    update_flags: frozenset = update_flags_switch("tmvw")
     min_variance: float | None = switch("v", types=(float,), low=0.0, help="minimum variance")
 
 
@@ -277,7 +282,8 @@ def run(options: HRestOptions, out=None) -> int:
         model_summary(sess, "Reestimating", options.model, hmm, ms, label,
                       [f" MaxIter  :  {options.max_iter}",
                        f" Epsilon  :  {options.epsilon:f}",
-                       f" Updating :  {flag_words(flags, 'hrest')}"])
+                       # HRest prints this before it counts the mixtures: never MixWeights
+                       f" Updating :  {flag_words(flags - {'w'}, 'hrest')}"])
     segs = load_segments(options, options.data_files, hmm, label, "HRest")
     if sess.trace and segs:
         lens = [s.shape[0] for s in segs]

@@ -29,10 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError, GaitkitWarning
-# herest imports this module; its UtteranceResult is looked up when called
-from gaitkit.train import herest as _herest
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.update import UpdateReport, update_gaussian, update_transitions
+from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["MixturePreparedSet", "MixtureStats", "MixtureAccumulators",
            "accumulate_mixture_utterance", "collect_mixtures", "update_mixtures",
@@ -275,7 +274,7 @@ def accumulate_mixture_utterance(acc, prepared, frames, names, *, beam=None,
         fb = forward_backward(comp, log_state[:, comp.state_pdf], beam=beam,
                               min_log_fwd=min_log_fwd)
     except ConvergenceError:
-        return _herest.UtteranceResult(-math.inf, x.shape[0], skipped=True)
+        return UtteranceResult(-math.inf, x.shape[0], skipped=True)
     gamma = fb.gamma
     trans = fb.transition_counts(comp, [h.num_states for h in comp.hmms])
     for q, hmm in enumerate(comp.hmms):
@@ -314,7 +313,7 @@ def accumulate_mixture_utterance(acc, prepared, frames, names, *, beam=None,
     acc.log_prob += fb.log_prob
     acc.n_frames += x.shape[0]
     acc.n_utterances += 1
-    return _herest.UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used)
+    return UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used)
 
 
 def collect_mixtures(model_set, utterances, *, beam=None, min_log_fwd=10.0,
@@ -433,3 +432,99 @@ def update_mixtures(model_set, acc, *, flags=frozenset("tmvw"), min_examples=3,
         update_gaussian(g, where, ref, occ, sx, sxx, flags=flags, var_floor=var_floor,
                         report=report, tool=tool, stacklevel=3)
     return report
+
+
+def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter=20,
+                  epsilon=1e-4, flags=frozenset("tmv"), weight_floor=None, say=None,
+                  tool="HRest"):
+    """HRest's Baum-Welch iterations on one model with mixture states (in place).
+
+    As HRest: each segment is one utterance of the model alone; a
+    component's occupancy counts wherever it is above HTK's MINEARG (no
+    pruning); transitions are renormalised per row; the weights (with
+    ``w``) are ``occ_m / sum occ_m``, defunct at MINMIX or below; then the
+    means and variances of the live components; ``-w`` floors the
+    weights of a state with several components.  The average log
+    probability per example and the stopping test are those of
+    :func:`gaitkit.train.hrest.hrest`.
+
+    Parameters
+    ----------
+    model_set : ModelSet
+        Holding the model `name` (and its macros).
+    name : str
+    segments : list of ndarray, shape (T_k, n)
+    result : HRestResult
+        Filled in and returned.
+    var_floor, max_iter, epsilon, flags
+        As :func:`gaitkit.train.hrest.hrest`.
+    weight_floor : float, optional
+        HRest ``-w``, in units of MINMIX.
+    say : callable(str), optional
+        Trace lines.
+
+    Returns
+    -------
+    HRestResult
+    """
+    say = say or (lambda s: None)
+    old_p, it, converged = None, 0, False
+    while True:
+        it += 1
+        prepared = MixturePreparedSet(model_set)
+        acc = MixtureAccumulators.zeros(model_set)
+        total, used = 0.0, 0
+        for seg in segments:
+            res = accumulate_mixture_utterance(acc, prepared, seg, [name], beam=None,
+                                               min_log_fwd=None, min_log_occ=None)
+            if res.skipped:
+                say(f"Example {used + 1} skipped")
+                continue
+            total += res.log_prob
+            used += 1
+        if used == 0:
+            raise GaitkitError(f"{tool}: no usable training examples of {name!r}")
+        hmm = model_set[name]
+        report = UpdateReport()
+        st = acc.models[name]
+        if "t" in flags:
+            update_transitions([(hmm, st)], renormalise=True, report=report, tool=tool,
+                               stacklevel=3)
+        for k, state in enumerate(hmm.states):
+            mixes = state.streams[0].mixtures
+            if "w" in flags:
+                occ32 = np.float32(st.weight_occ[k])
+                if not occ32 > 0:
+                    raise GaitkitError(f"{tool}: {name}[{k + 2}]: zero weight occupation count")
+                x = (st.comp_occ[k].astype(np.float32) / occ32).astype(np.float32)
+                for mix, value in zip(mixes, x):
+                    mix.weight = float(value) if value > MINMIX else 0.0
+            for m, mix in enumerate(mixes):
+                if mix.weight > MINMIX and {"m", "v"} & flags:
+                    update_gaussian(mix.gaussian, f"{name}[{k + 2}] mix {m + 1}",
+                                    st.ref_mean[k][m], st.comp_occ[k][m], st.sum_x[k][m],
+                                    st.sum_xx[k][m], flags=flags, var_floor=var_floor,
+                                    report=report, tool=tool, stacklevel=3)
+            if len(mixes) > 1 and weight_floor:
+                floored = _floor_weights(np.array([mx.weight for mx in mixes]),
+                                         MINMIX * weight_floor)
+                for mix, value in zip(mixes, floored):
+                    mix.weight = float(value)
+        result.regularised += report.regularised
+        new_p = float(np.float32(total / used))
+        line = f"Ave LogProb at iter {it} = {new_p:10.5f} using {used} examples"
+        if old_p is not None:
+            delta = float(np.float32(np.float32(new_p) - np.float32(old_p)))
+            result.changes.append(delta)
+            converged = abs(delta) < epsilon
+            line += f"  change = {delta:10.5f}"
+        say(line)
+        result.avg_log_probs.append(new_p)
+        result.n_used = used
+        old_p = new_p
+        if converged or it >= max_iter:
+            break
+    result.converged = converged
+    result.iterations = it
+    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
+    return result

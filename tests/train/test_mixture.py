@@ -154,10 +154,21 @@ def test_herest_refuses_parallel_mode_on_mixtures(fixtures_dir, tmp_path):
         run(options, out=io.StringIO())
 
 
-@pytest.mark.parametrize("trainer, tool", [(hinit, "HInit"), (hrest, "HRest")])
-def test_hinit_and_hrest_refuse_mixture_states_by_name(trainer, tool):
+def test_hinit_refuses_mixture_states_by_name():
     ms = _model_set()
     segments = [np.zeros((5, 2))] * 3
-    with pytest.raises(GaitkitError, match=f"{tool}: model 'a' state 2 has 2 mixture "
-                                           f"components; gaitkit's {tool} trains"):
-        trainer(ms, "a", segments)
+    with pytest.raises(GaitkitError, match="HInit: model 'a' state 2 has 2 mixture "
+                                           "components; gaitkit's HInit trains"):
+        hinit(ms, "a", segments)
+
+
+def test_hrest_on_mixtures_never_lowers_the_likelihood():
+    rng = np.random.default_rng(SEED)
+    segments = [x for _, x, _ in _data(rng)]
+    ms = _model_set()
+    result = hrest(ms, "a", segments, max_iter=5, epsilon=0.0, flags=frozenset("tmvw"))
+    probs = result.avg_log_probs
+    assert len(probs) == 5
+    assert all(b >= a - 1e-6 * abs(a) for a, b in zip(probs, probs[1:])), probs
+    w = [m.weight for m in ms["a"].states[0].streams[0].mixtures]
+    np.testing.assert_allclose(w, [0.3, 0.7], rtol=0, atol=0.05)

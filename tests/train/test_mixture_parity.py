@@ -1,4 +1,4 @@
-"""HERest on mixture states, against HTK 3.4.1's HERest.
+"""HERest and HRest on mixture states, against HTK 3.4.1's tools.
 
 Each run starts from HTK's previous file (``tests/fixtures/hhed``, made by
 its ``commands.sh``): HHEd ``MU 2`` on HERest's 4th iteration, HERest,
@@ -18,9 +18,11 @@ import numpy as np
 import pytest
 
 from gaitkit.cli.herest import run_herest
+from gaitkit.cli.hrest import run_hrest
 from gaitkit.htk.mmf import read_mmf
 
-from train_parity import global_std, herest_log_probs, mixture_errors, run_tool
+from train_parity import (global_std, herest_log_probs, iteration_log_probs, mixture_errors,
+                          run_tool)
 
 TRANS_ATOL = 1e-4
 MEAN_ATOL_SD = 1e-4
@@ -109,3 +111,26 @@ def test_herest_full_covariance_mixtures_match_htk(train_root, hhed_dir, tmp_pat
     got, got_avg = herest_log_probs(log)
     want, want_avg = herest_log_probs((hhed_dir / "full/mix2_herest_bin/herest.log").read_text())
     np.testing.assert_allclose(got, want, rtol=0, atol=LOGP_ATOL)
+
+
+@pytest.mark.parametrize("ref, extra", [("diag/hrest_mix2_i1", ("-i", "1")),
+                                        ("diag/hrest_mix2", ())])
+def test_hrest_mixtures_match_htk(train_root, hhed_dir, tmp_path, ref, extra):
+    """HRest on HTK's MU 2 of its own HRest model: one iteration, and HTK's 20."""
+    src = hhed_dir / "diag/hrest_mu2"
+    argv = ["-T", "1", "-C", "config/train.cfg", *extra, "-S", "lists/train.scp",
+            "-I", "labels/steps.mlf", "-H", str(src / "macros"), "-l", "L",
+            "-M", str(tmp_path), str(src / "L")]
+    log = run_tool(run_hrest, train_root, argv)
+    ours = read_mmf([str(src / "macros"), str(tmp_path / "L")])
+    theirs = read_mmf([str(src / "macros"), str(hhed_dir / ref / "L")])
+    err = mixture_errors(ours, theirs, global_std(train_root, "diag"))
+    assert err["trans"] <= TRANS_ATOL, err
+    assert err["mean"] <= MEAN_ATOL_SD, err
+    assert err["var"] <= VAR_RTOL, err
+    assert err["weight"] <= WEIGHT_ATOL, err
+    got = iteration_log_probs(log)
+    want = iteration_log_probs((hhed_dir / ref / "L.log").read_text())
+    assert len(got) == len(want)
+    # float32 averages of ~3500 per example, HTK's summed in float32: 2e-6 relative
+    np.testing.assert_allclose(got, want, rtol=2e-6, atol=0)
