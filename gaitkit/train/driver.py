@@ -22,7 +22,7 @@ from gaitkit.train.stats import parse_update_flags
 
 __all__ = ["TrainOptions", "PrototypeOptions", "update_flags_switch", "check_out_dir",
            "check_covariances", "PrototypeRun", "start_prototype_run", "load_segments",
-           "model_summary", "flag_words", "say_regularised"]
+           "model_summary", "flag_words", "say_regularised", "refuse_mixtures"]
 
 
 def _update_flags(value, tool):
@@ -84,6 +84,21 @@ class PrototypeOptions(TrainOptions):
     MIN_POSITIONAL = 1
     model: str = positional()
     data_files: tuple = positional(rest=True)
+
+
+def refuse_mixtures(hmm, tool) -> None:
+    """Stop with an error naming the state if `hmm` has a mixture state.
+
+    gaitkit's HInit trains single-Gaussian states; mixtures are grown with
+    HHEd ``MU`` and re-estimated with HRest or HERest (HTK's recipe).
+    """
+    for k, state in enumerate(hmm.states):
+        n_mix = [len(s.mixtures) for s in state.streams]
+        if any(n > 1 for n in n_mix):
+            raise GaitkitError(f"{tool}: model {hmm.name!r} state {k + 2} has {max(n_mix)} "
+                               f"mixture components; gaitkit's {tool} trains single-Gaussian "
+                               "states (grow mixtures with HHEd MU and re-estimate them "
+                               "with HRest or HERest)")
 
 
 def check_out_dir(out_dir, tool):
@@ -152,7 +167,7 @@ def load_segments(options: TrainOptions, files, hmm, label, tool):
     segs = []
     for entry in entries:
         frames, samp_period = frames_of(entry)
-        if frames.shape[1] != hmm.states[0].gaussian.dim:
+        if frames.shape[1] != hmm.states[0].streams[0].mixtures[0].gaussian.dim:
             raise GaitkitError(f"{tool}: {entry.physical} has {frames.shape[1]} dims, the "
                                f"model {hmm.states[0].gaussian.dim}")
         labels = source.transcription(entry).labels if source is not None else []
