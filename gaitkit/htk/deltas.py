@@ -24,9 +24,11 @@ import re
 import numpy as np
 
 from gaitkit.errors import HTKFormatError
+from gaitkit.fileio import atomic_write
 from gaitkit.htk import param as P
 
 __all__ = ["regression_deltas", "append_deltas", "zero_mean", "read_window",
+           "format_window", "write_window", "regression_window_coefficients",
            "apply_windows", "convert_kind", "saved_kind"]
 
 
@@ -311,6 +313,69 @@ def read_window(path) -> np.ndarray:
         raise HTKFormatError(f"window declares {count} coefficients but has {len(values)}",
                              path, line=line, column=col)
     return np.array(values, dtype=np.float64)
+
+
+def format_window(coefficients) -> str:
+    """The text of an HTS window file: the count, then the coefficients
+    (``repr`` of each float64, so :func:`read_window` gives them back exactly).
+
+    Raises
+    ------
+    ValueError
+        A window that is not 1-D of odd length, or not finite.
+    """
+    coef = np.asarray(coefficients, dtype=np.float64)
+    if coef.ndim != 1 or coef.size % 2 == 0:
+        raise ValueError(f"a window file holds a centred window (1-D, odd length), "
+                         f"got shape {coef.shape}")
+    if not np.all(np.isfinite(coef)):
+        raise ValueError("window coefficients must be finite")
+    return f"{coef.size} " + " ".join(repr(float(c)) for c in coef) + "\n"
+
+
+def write_window(path, coefficients) -> None:
+    """Write an HTS window file (see :func:`format_window`), atomically."""
+    text = format_window(coefficients)
+    with atomic_write(path, "w") as f:
+        f.write(text)
+
+
+def regression_window_coefficients(delta_window: int = 2, acc_window: int = 2,
+                                   order: int = 2) -> tuple:
+    """HCopy's regression deltas written as centred FIR windows.
+
+    Inside the utterance, ``DELTAWINDOW`` regression is the window
+    ``k / (2 sum_{k=1..theta} k^2)``, ``k = -theta .. theta``, and the
+    accelerations (the regression of the deltas) the convolution of the
+    ``ACCWINDOW`` regression with it.
+
+    Parameters
+    ----------
+    delta_window, acc_window : int, frames, >= 1
+    order : {0, 1, 2}
+        Dynamic windows after the static ``[1]``.
+
+    Returns
+    -------
+    tuple of ndarray
+        Static (1 tap), delta (``2 delta_window + 1`` taps) and
+        acceleration (``2 (delta_window + acc_window) + 1`` taps), float64.
+    """
+    if delta_window < 1 or acc_window < 1:
+        raise ValueError("regression windows need DELTAWINDOW, ACCWINDOW >= 1")
+
+    def regression(theta):
+        k = np.arange(-theta, theta + 1, dtype=np.float64)
+        return k / (2.0 * np.sum(k[theta + 1:] ** 2))
+
+    out = [np.array([1.0])]
+    d = regression(int(delta_window))
+    if order >= 1:
+        out.append(d)
+    if order >= 2:
+        # o_acc[t] = sum_k a[k] d[t + k], d[t] = sum_j r[j] c[t + j]
+        out.append(np.convolve(regression(int(acc_window)), d))
+    return tuple(out)
 
 
 def apply_windows(c, windows) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, HTKFormatError
 from gaitkit.htk.deltas import read_window as _htk_read_window
+from gaitkit.htk.deltas import regression_window_coefficients
 
 __all__ = ["Window", "read_window", "hts_windows", "regression_windows",
            "as_windows", "max_reach", "window_matrix", "edge_mask"]
@@ -106,11 +107,6 @@ def hts_windows() -> tuple:
             Window.from_coefficients([1.0, -2.0, 1.0]))
 
 
-def _regression(theta: int) -> np.ndarray:
-    k = np.arange(-theta, theta + 1, dtype=np.float64)
-    return k / (2.0 * np.sum(k[theta + 1:] ** 2))
-
-
 def regression_windows(delta_window: int = 2, acc_window: int = 2, order: int = 2) -> tuple:
     """Windows equal to HTK's regression deltas (``DELTAWINDOW``,
     ``ACCWINDOW``) inside the utterance.
@@ -126,21 +122,13 @@ def regression_windows(delta_window: int = 2, acc_window: int = 2, order: int = 
     -------
     tuple of Window
         Static, delta (``2 * delta_window + 1`` taps) and acceleration
-        (the delta window convolved with the ``acc_window`` regression).
+        (the delta window convolved with the ``acc_window`` regression);
+        the coefficients are :func:`gaitkit.htk.deltas.regression_window_coefficients`.
     """
     if delta_window < 1 or acc_window < 1:
         raise GaitkitError("regression windows need DELTAWINDOW, ACCWINDOW >= 1")
-    out = [Window.from_coefficients([1.0])]
-    d = _regression(int(delta_window))
-    if order >= 1:
-        out.append(Window(d, -int(delta_window), int(delta_window)))
-    if order >= 2:
-        # o_acc[t] = sum_k a[k] d[t + k], d[t] = sum_j r[j] c[t + j]
-        a = _regression(int(acc_window))
-        acc = np.convolve(a, d)
-        half = int(delta_window) + int(acc_window)
-        out.append(Window(acc, -half, half))
-    return tuple(out)
+    return tuple(Window.from_coefficients(c) for c in
+                 regression_window_coefficients(int(delta_window), int(acc_window), order))
 
 
 def as_windows(windows) -> tuple:
