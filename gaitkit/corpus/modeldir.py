@@ -42,7 +42,7 @@ from gaitkit.corpus.manifest import MANIFEST_NAME, Manifest
 from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.htk.mmf import read_mmf
-from gaitkit.htk.network import read_hmm_list
+from gaitkit.htk.hmmlist import read_hmm_list
 
 __all__ = ["ModelDir", "TrainStats"]
 

@@ -11,10 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from gaitkit.errors import UsageError
+from gaitkit.fileio import atomic_write
 from gaitkit.htk._text import WS as _WS, Ctx as _Ctx
 from gaitkit.htk.lattice import NULL_WORD, Lattice, LatticeArc, LatticeNode
 
-__all__ = ["parse_grammar", "read_grammar", "compile_grammar"]
+__all__ = ["parse_grammar", "read_grammar", "compile_grammar", "format_grammar",
+           "write_grammar", "word", "sequence", "alternatives", "optional", "zero_or_more",
+           "one_or_more"]
 
 
 @dataclass(frozen=True)
@@ -166,6 +169,86 @@ def read_grammar(path):
     with open(path, "rb") as f:
         text = f.read().decode("utf-8", "surrogateescape")
     return parse_grammar(text, path)
+
+
+# -- building a grammar in code, and writing it ------------------------------
+
+
+def word(name: str):
+    """A word of a grammar expression (see :func:`format_grammar`)."""
+    name = str(name)
+    if not name or any(c in _META or c in _WS or c == "#" for c in name):
+        raise UsageError(f"{name!r} cannot be a word of an HParse grammar "
+                         f"(empty, or holds a space or one of {''.join(sorted(_META))}#)")
+    return _Word(name)
+
+
+def sequence(*items):
+    """The items one after the other."""
+    return items[0] if len(items) == 1 else _Seq(tuple(items))
+
+
+def alternatives(*items):
+    """One of the items (``a | b``)."""
+    return items[0] if len(items) == 1 else _Alt(tuple(items))
+
+
+def optional(item):
+    """``[ item ]``."""
+    return _Rep(item, "opt")
+
+
+def zero_or_more(item):
+    """``{ item }``."""
+    return _Rep(item, "star")
+
+
+def one_or_more(item):
+    """``< item >``."""
+    return _Rep(item, "plus")
+
+
+def _format(e, inside_sequence=False) -> str:
+    if isinstance(e, _Word):
+        return e.name
+    if isinstance(e, _Seq):
+        return " ".join(_format(i, True) for i in e.items)
+    if isinstance(e, _Alt):
+        text = " | ".join(_format(i) for i in e.items)
+        return f"( {text} )" if inside_sequence else text
+    if isinstance(e, _Rep):
+        left, right = {"opt": "[]", "star": "{}", "plus": "<>"}[e.kind]
+        return f"{left} {_format(e.item)} {right}"
+    raise UsageError(f"not a grammar expression: {e!r}")
+
+
+def format_grammar(grammar) -> str:
+    """HParse's notation of an expression tree: the main expression ``( ... )``.
+
+    :func:`parse_grammar` of the text gives the tree back.
+
+    Parameters
+    ----------
+    grammar : expression tree
+        From :func:`parse_grammar`, or built with :func:`word`,
+        :func:`sequence`, :func:`alternatives`, :func:`optional`,
+        :func:`zero_or_more` and :func:`one_or_more`.
+
+    Examples
+    --------
+    >>> left, right = word("L"), word("R")
+    >>> format_grammar(alternatives(sequence(one_or_more(sequence(left, right)), optional(left)),
+    ...                             sequence(one_or_more(sequence(right, left)), optional(right))))
+    '( < L R > [ L ] | < R L > [ R ] )\\n'
+    """
+    return f"( {_format(grammar)} )\n"
+
+
+def write_grammar(path, grammar) -> None:
+    """Write an HParse grammar file (atomically); see :func:`format_grammar`."""
+    text = format_grammar(grammar)
+    with atomic_write(path, "wb") as f:
+        f.write(text.encode("utf-8", "surrogateescape"))
 
 
 class _Builder:

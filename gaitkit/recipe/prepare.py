@@ -23,18 +23,23 @@ reported and left out; a file that cannot be read stops the run, or with
 from __future__ import annotations
 
 import fnmatch
-import json
 import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from gaitkit.corpus.manifest import (CORPUS_LISTS, MANIFEST_NAME, CorpusTake, ExcludedTake,
+                                     FailedInput, Manifest)
 from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.htk import deltas as htk_deltas
 from gaitkit.htk import label as htk_label
 from gaitkit.htk import param as htk_param
+from gaitkit.htk.dictionary import Pronunciation, write_dict
+from gaitkit.htk.grammar import alternatives, one_or_more, optional, sequence, word, \
+    write_grammar
+from gaitkit.htk.hmmlist import write_hmm_list
 from gaitkit.mocap import features as F
 from gaitkit.mocap import synthetic
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
@@ -42,11 +47,8 @@ from gaitkit.mocap.joints import dimension_mask, joint_groups
 from gaitkit.mocap.steps import find_steps, leg_joints
 
 __all__ = ["PrepareConfig", "collect_inputs", "prepare_corpus", "prepare_synthetic",
-           "MANIFEST_NAME"]
+           "step_grammar", "MANIFEST_NAME"]
 
-MANIFEST_NAME = "manifest.json"
-MANIFEST_FORMAT = "gaitkit-corpus"
-MANIFEST_VERSION = 1
 
 
 class _TakeMismatch(UsageError):
@@ -192,16 +194,12 @@ def _same_rate(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-4 * max(a, b)
 
 
-def _dimensions(spec: F.FeatureSpec, groups, kind_blocks) -> list:
-    static = spec.columns
-    dims = []
-    for b, kind in enumerate(kind_blocks):
-        for i, col in enumerate(static):
-            joint, axis = col.rsplit(".", 1)
-            dims.append({"index": b * len(static) + i, "name": col if kind == "static"
-                         else f"{col}.{kind}", "joint": joint, "axis": axis, "kind": kind,
-                         "group": groups.group_of(joint)})
-    return dims
+def step_grammar(left: str, right: str):
+    """The step grammar: steps alternate, starting with either foot
+    (``( < L R > [ L ] | < R L > [ R ] )``)."""
+    lw, rw = word(left), word(right)
+    return alternatives(sequence(one_or_more(sequence(lw, rw)), optional(lw)),
+                        sequence(one_or_more(sequence(rw, lw)), optional(rw)))
 
 
 def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
@@ -229,7 +227,7 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
 
     Returns
     -------
-    dict
+    Manifest
         The manifest (also written as ``manifest.json``).
 
     Raises
@@ -247,12 +245,6 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
     out_dir = os.fspath(out_dir)
     kind = config.parm_kind
     windows = config.window_coefficients()
-    if windows:
-        kind_blocks = (["static", "delta", "accel"] + [f"win{k}" for k in range(3, len(windows))]
-                       )[:len(windows)]
-    else:
-        kind_blocks = ["static"] + (["delta"] if config.deltas else []) + \
-                      (["accel"] if config.accels else [])
     left, right = config.labels
 
     spec = groups = legs = None
@@ -297,7 +289,7 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
                                     f"than the corpus' first take {first_name}")
         except (HTKFormatError, _TakeMismatch) as exc:
             if config.keep_going:
-                failed.append({"source": os.fspath(src), "error": str(exc)})
+                failed.append(FailedInput(os.fspath(src), str(exc)))
                 report(done, os.fspath(src), "failed", str(exc))
                 continue
             if isinstance(exc, HTKFormatError):
@@ -309,7 +301,7 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         if seg.n_steps == 0:
             reason = (f"no complete step ({motion.n_frames} frames, threshold "
                       f"{seg.threshold:.2f} deg)")
-            excluded.append({"name": name, "source": os.fspath(src), "reason": reason})
+            excluded.append(ExcludedTake(name, os.fspath(src), reason))
             report(done, name, "excluded", reason)
             continue
         start, end = seg.crop
@@ -333,84 +325,44 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         if config.save_bvh:
             write_bvh(os.path.join(out_dir, "bvh", name + ".bvh"), motion)
         r = motion.skeleton.index(spec.root_joint)
-        files.append({
-            "name": name, "bvh": os.fspath(src), "source_fps": source_fps,
-            "bvh_frames": motion.n_frames, "crop_start": start, "crop_end": end,
-            "frames": end - start, "threshold": seg.threshold,
-            "steps": seg.steps(), "split": "test" if _is_test(name, config.test_pattern)
-            else "train", "param": rel.replace(os.sep, "/"),
-            "origin": positions[start, r].tolist(),
-            **(take_info(name) if take_info else {}),
-        })
+        info = dict(take_info(name)) if take_info else {}
+        files.append(CorpusTake(
+            name=name, bvh=os.fspath(src), source_fps=source_fps, bvh_frames=motion.n_frames,
+            crop_start=start, crop_end=end, frames=end - start, threshold=seg.threshold,
+            steps=seg.steps(), split="test" if _is_test(name, config.test_pattern) else "train",
+            param=rel.replace(os.sep, "/"), origin=positions[start, r].tolist(),
+            style=info.pop("style", None), extra=info))
         report(done, name, "ok", f"{seg.n_steps} steps, {end - start} frames")
 
     if not files:
         raise UsageError("no take of the input has a complete step: nothing to prepare"
                          + (f" ({len(failed)} unreadable)" if failed else ""))
 
-    # labels, lists, config
-    entries = {f"*/{f['name']}.lab": transcriptions[f["name"]] for f in files}
-    htk_label.write_mlf(os.path.join(out_dir, "labels", "steps.mlf"), entries)
-    test = [f for f in files if f["split"] == "test"]
-    train = [f for f in files if f["split"] == "train"]
-    htk_label.write_mlf(os.path.join(out_dir, "labels", "test_ref.mlf"),
-                        {f"*/{f['name']}.lab": transcriptions[f["name"]] for f in test})
-    lists = {"train.scp": train, "test.scp": test, "all.scp": files}
-    for fname, subset in lists.items():
-        with atomic_write(os.path.join(out_dir, "lists", fname), "w") as fh:
-            fh.write("".join(f["param"] + "\n" for f in subset))
-    with atomic_write(os.path.join(out_dir, "lists", "models.list"), "w") as fh:
-        fh.write(f"{left}\n{right}\n")
-    with atomic_write(os.path.join(out_dir, "lists", "dict"), "w") as fh:
-        fh.write(f"{left} {left}\n{right} {right}\n")
-    with atomic_write(os.path.join(out_dir, "lists", "grammar"), "w") as fh:
-        fh.write(f"( < {left} {right} > [ {left} ] | < {right} {left} > [ {right} ] )\n")
-    with atomic_write(os.path.join(out_dir, "config", "train.cfg"), "w") as fh:
-        fh.write("APPLYVFLOOR = T\n")
+    manifest = Manifest(
+        features=spec, frame_time=frame_time, parm_kind=kind, groups=groups,
+        labels=(left, right), takes=files,
+        delta_window=config.delta_window if config.deltas and not windows else None,
+        acc_window=config.acc_window if config.accels and not windows else None,
+        hts_windows=[w.tolist() for w in windows] if windows else None, legs=legs,
+        source=source, excluded=excluded, failed=failed, lists=CORPUS_LISTS, extra=extra)
 
-    dims = _dimensions(spec, groups, kind_blocks)
-    static_mask = dimension_mask(spec.dim_joints, groups)
-    n_static = spec.n_dims
-    manifest = {
-        "format": MANIFEST_FORMAT,
-        "version": MANIFEST_VERSION,
-        "source": source,
-        "frame_rate": 1.0 / frame_time,
-        "frame_time": frame_time,
-        "samp_period": F.samp_period_of(frame_time),
-        "parm_kind": kind,
-        "delta_window": config.delta_window if config.deltas and not windows else None,
-        "acc_window": config.acc_window if config.accels and not windows else None,
-        "windows": [w.tolist() for w in windows] if windows else None,
-        "n_static": n_static,
-        "vec_size": n_static * len(kind_blocks),
-        "joints": list(spec.joints),
-        "columns": spec.columns,
-        "dimensions": dims,
-        "mask": {
-            "input": [d["index"] for d in dims if d["group"] == "input"],
-            "output": [d["index"] for d in dims if d["group"] == "output"],
-            "input_static": np.flatnonzero(static_mask["input"]).tolist(),
-            "output_static": np.flatnonzero(static_mask["output"]).tolist(),
-        },
-        "groups": {"input": list(groups.input), "output": list(groups.output),
-                   "other": list(groups.other)},
-        "labels": [left, right],
-        "legs": {k: getattr(legs, k) for k in ("hip_l", "hip_r", "knee_l", "knee_r",
-                                              "ankle_l", "ankle_r", "root")},
-        "features": spec.to_dict(),
-        "files": files,
-        "excluded": excluded,
-        "failed": failed,
-        "lists": {"train": "lists/train.scp", "test": "lists/test.scp", "all": "lists/all.scp",
-                  "mlf": "labels/steps.mlf", "test_mlf": "labels/test_ref.mlf",
-                  "models": "lists/models.list", "dict": "lists/dict",
-                  "grammar": "lists/grammar", "config": "config/train.cfg"},
-        **(extra or {}),
-    }
-    with atomic_write(os.path.join(out_dir, MANIFEST_NAME), "w") as fh:
-        json.dump(manifest, fh, indent=1)
-        fh.write("\n")
+    # labels, lists, config
+    lists = manifest.lists
+    path = lambda key: os.path.join(out_dir, *lists[key].split("/"))     # noqa: E731
+    entries = {f"*/{f.name}.lab": transcriptions[f.name] for f in files}
+    htk_label.write_mlf(path("mlf"), entries)
+    test = manifest.takes_of("test")
+    htk_label.write_mlf(path("test_mlf"), {f"*/{f.name}.lab": transcriptions[f.name]
+                                           for f in test})
+    for key in ("train", "test", "all"):
+        with atomic_write(path(key), "w") as fh:
+            fh.write("".join(f.param + "\n" for f in manifest.takes_of(key)))
+    write_hmm_list(path("models"), [left, right])
+    write_dict(path("dict"), {lab: [Pronunciation([lab], outsym=lab)] for lab in (left, right)})
+    write_grammar(path("grammar"), step_grammar(left, right))
+    with atomic_write(path("config"), "w") as fh:
+        fh.write("APPLYVFLOOR = T\n")
+    manifest.write(os.path.join(out_dir, MANIFEST_NAME))
     return manifest
 
 
@@ -435,8 +387,9 @@ def prepare_synthetic(out_dir, styles=None, takes: int = 3, *, seed: int = 0,
 
     Returns
     -------
-    dict
-        The manifest; it also records the styles, seed and parameters.
+    Manifest
+        The manifest; its ``extra["synthetic"]`` records the styles, seed
+        and parameters.
     """
     if config is None:
         config = PrepareConfig(test_pattern=f"*_{takes:03d}" if takes > 1 else None)
