@@ -182,17 +182,17 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
             manifest = prepare_corpus(list(inputs), out_dir, config, progress=bar)
     finally:
         bar.close()
-    files = manifest["files"]
-    n_test = sum(f["split"] == "test" for f in files)
+    files = manifest.takes
+    n_test = len(manifest.takes_of("test"))
     if not quiet:
-        click.echo(f"gaitkit prepare: {len(files)} takes ({sum(f['frames'] for f in files)} "
+        click.echo(f"gaitkit prepare: {len(files)} takes ({sum(f.frames for f in files)} "
                    f"frames, {len(files) - n_test} train, {n_test} test) of "
-                   f"{manifest['vec_size']} dims {manifest['parm_kind']} at "
-                   f"{manifest['frame_rate']:.6g} fps into {out_dir}")
-        for e in manifest["excluded"]:
-            click.echo(f"gaitkit prepare: left out {e['name']}: {e['reason']}")
-        for e in manifest["failed"]:
-            click.echo(f"gaitkit prepare: skipped {e['source']}: {e['error']}")
+                   f"{manifest.vec_size} dims {manifest.parm_kind} at "
+                   f"{manifest.frame_rate:.6g} fps into {out_dir}")
+        for e in manifest.excluded:
+            click.echo(f"gaitkit prepare: left out {e.name}: {e.reason}")
+        for e in manifest.failed:
+            click.echo(f"gaitkit prepare: skipped {e.source}: {e.error}")
 
 
 def _recipe_defaults(ctx, config_path) -> dict:

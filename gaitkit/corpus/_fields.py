@@ -59,8 +59,8 @@ class Fields:
         self.path = path
         self.prefix = prefix
         if not isinstance(data, dict):
-            where = f"key '{prefix}'" if prefix else "the file"
-            raise HTKFormatError(f"{where}: expected a JSON object, found {_describe(data)}",
+            where = f"key '{prefix}': " if prefix else ""
+            raise HTKFormatError(f"{where}expected a JSON object, found {_describe(data)}",
                                  path)
         self.data = data
 

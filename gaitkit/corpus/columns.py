@@ -87,8 +87,14 @@ def split_column(name) -> tuple:
     return joint, axis
 
 
-def parse_column(name) -> Column:
+def parse_column(name, what: str = "feature column") -> Column:
     """Parse a static feature column name.
+
+    Parameters
+    ----------
+    name : str
+    what : str
+        What the name is, for the message (``"input dimension"``).
 
     Raises
     ------
@@ -98,10 +104,10 @@ def parse_column(name) -> Column:
     """
     joint, axis = split_column(name)
     if not axis or not joint:
-        raise UsageError(f"feature column {name!r} is not '<joint>.<axis>'")
+        raise UsageError(f"{what} {name!r} is not '<joint>.<axis>'")
     kind = _KIND.get(axis)
     if kind is None:
-        raise UsageError(f"feature column {name!r}: unknown axis {axis!r} "
+        raise UsageError(f"{what} {name!r}: unknown axis {axis!r} "
                          f"(known: {', '.join(_KIND)})")
     return Column(str(name), joint, axis, kind)
 

@@ -28,6 +28,9 @@ Builders
     any model, any number of times.
 :func:`alternating`
     ``L -> R -> L -> ...`` (a cycle over the given models).
+:func:`named`
+    one of these by the name a recipe or an option gives
+    (``"alternating"``, ``"free-loop"``, ``"grammar"``).
 """
 from __future__ import annotations
 
@@ -37,12 +40,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.htk.grammar import compile_grammar
+from gaitkit.htk.lattice import Lattice
 
 __all__ = [
     "WordGraph", "RecognitionNetwork", "build", "from_lattice", "linear",
-    "free_loop", "alternating", "WITHIN", "MODEL_BOUNDARY", "WORD_BOUNDARY",
+    "free_loop", "alternating", "named", "NETWORKS", "ONLINE_NETWORKS", "WITHIN",
+    "MODEL_BOUNDARY", "WORD_BOUNDARY",
 ]
+
+#: The networks :func:`named` builds; the online decoder needs one without end.
+NETWORKS = ("alternating", "free-loop", "grammar")
+ONLINE_NETWORKS = ("alternating", "free-loop")
 
 #: Boundary codes of a collapsed transition.
 WITHIN, MODEL_BOUNDARY, WORD_BOUNDARY = 0, 1, 2
@@ -571,3 +581,48 @@ def alternating(model_set, names=("L", "R"), *, first=None) -> RecognitionNetwor
         arcs.append((1 + k, n + 1, 0.0))
     graph = WordGraph(words, arcs, 0, n + 1)
     return build(graph, _identity_dict(names), model_set)
+
+
+def named(kind: str, model_set, labels=None, *, grammar=None, dictionary=None,
+          online: bool = False) -> RecognitionNetwork:
+    """The recognition network a recipe setting names.
+
+    Parameters
+    ----------
+    kind : {"alternating", "free-loop", "grammar"}
+        The step models in alternation (:func:`alternating`), in any order
+        (:func:`free_loop`), or the corpus' HParse grammar with its
+        dictionary (:func:`from_lattice`).
+    model_set : ModelSet
+    labels : sequence of str, optional
+        The step models (default all of the model set).
+    grammar : Lattice, str or grammar expression, optional
+        For ``"grammar"``: the word network, or the grammar (text or parse)
+        it is compiled from.
+    dictionary : dict, optional
+        For ``"grammar"``: the pronunciation dictionary.
+    online : bool
+        For the realtime decoder, which needs a network without end: a
+        grammar is refused.
+
+    Raises
+    ------
+    UsageError
+        An unknown kind, a grammar for the online decoder, or a grammar
+        network without its grammar and dictionary.
+    """
+    labels = list(model_set.names if labels is None else labels)
+    choices = ONLINE_NETWORKS if online else NETWORKS
+    if kind == "grammar" and online:
+        raise UsageError("the realtime decoder needs a network without end: "
+                         "alternating or free-loop (a grammar network is for offline decoding)")
+    if kind not in choices:
+        raise UsageError(f"unknown network {kind!r} (choose {', '.join(choices)})")
+    if kind == "alternating":
+        return alternating(model_set, labels)
+    if kind == "free-loop":
+        return free_loop(model_set, labels)
+    if grammar is None or dictionary is None:
+        raise UsageError("a grammar network needs the grammar and the dictionary")
+    lattice = grammar if isinstance(grammar, Lattice) else compile_grammar(grammar)
+    return from_lattice(lattice, dictionary, model_set)

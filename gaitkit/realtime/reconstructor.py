@@ -25,19 +25,19 @@ grow with the stream.
 """
 from __future__ import annotations
 
-import json
-import os
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from gaitkit.decode.network import alternating, free_loop
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.corpus.modeldir import ModelDir
+from gaitkit.decode.network import named as named_network
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
-from gaitkit.synth.windows import as_windows, regression_windows
+from gaitkit.synth.windows import as_windows
 
 __all__ = ["Reconstructor", "OutputFrame", "Calibration", "load_model_dir", "corpus_windows",
            "ENGINES", "CALIBRATIONS", "ASSIGNMENTS"]
@@ -140,56 +140,29 @@ class Calibration:
         return x - (self._mean - self.target)
 
 
-def corpus_windows(manifest) -> tuple:
-    """The windows the corpus' dynamic features were made with.
+def corpus_windows(manifest: Manifest) -> tuple:
+    """The windows the corpus' dynamic features were made with
+    (:meth:`Manifest.windows`), as MLPG windows.
 
     HTS windows when ``gaitkit prepare --windows`` made the corpus, else the
     windows equal to HTK's regression deltas (``DELTAWINDOW``/``ACCWINDOW``).
     """
-    n_blocks = int(manifest["vec_size"]) // int(manifest["n_static"])
-    if manifest.get("windows"):
-        windows = as_windows(manifest["windows"])
-        if len(windows) != n_blocks:
-            raise GaitkitError(f"the corpus manifest lists {len(windows)} windows for "
-                               f"{n_blocks} feature blocks")
-        return windows
-    return regression_windows(int(manifest.get("delta_window") or 2),
-                              int(manifest.get("acc_window") or 2), order=n_blocks - 1)
+    return as_windows(manifest.windows())
 
 
 def load_model_dir(model_dir):
-    """Read a model folder written by ``gaitkit train``.
+    """Read a model folder written by ``gaitkit train`` (:meth:`ModelDir.load`).
 
     Returns
     -------
     model_set : ModelSet
-    manifest : dict
-        The corpus manifest (dimensions, masks, skeleton).
-    train_stats : dict
-        ``{"mean": [...], "std": [...]}`` of every model dimension over the
-        training data (used by the calibration), or ``{}``.
+    manifest : Manifest
+        The manifest of the corpus the models were trained on.
+    train_stats : TrainStats or None
+        Mean and std of every model dimension over the training data (used
+        by the calibration).
     """
-    from gaitkit.htk.mmf import read_mmf
-
-    model_dir = os.fspath(model_dir)
-    paths = {k: os.path.join(model_dir, k) for k in ("hmmdefs", "manifest.json",
-                                                     "models.list", "train_stats.json")}
-    for k in ("hmmdefs", "manifest.json"):
-        if not os.path.isfile(paths[k]):
-            raise UsageError(f"{model_dir} is not a gaitkit model folder: {k} is missing "
-                             f"(make one with 'gaitkit train')")
-    hmm_list = None
-    if os.path.isfile(paths["models.list"]):
-        from gaitkit.htk.hmmlist import read_hmm_list
-        hmm_list = read_hmm_list(paths["models.list"])
-    model_set = read_mmf([paths["hmmdefs"]], hmm_list=hmm_list)
-    with open(paths["manifest.json"], encoding="utf-8") as f:
-        manifest = json.load(f)
-    stats = {}
-    if os.path.isfile(paths["train_stats.json"]):
-        with open(paths["train_stats.json"], encoding="utf-8") as f:
-            stats = json.load(f)
-    return model_set, manifest, stats
+    return ModelDir(model_dir).load()
 
 
 class Reconstructor:
@@ -199,8 +172,8 @@ class Reconstructor:
     ----------
     model_set : ModelSet
         Step models over the corpus' full vectors (statics, deltas, accels).
-    manifest : dict
-        The corpus manifest (``gaitkit prepare``).
+    manifest : Manifest
+        The manifest of the corpus the models were trained on.
     strategy : {"viterbi", "filter", "fixed-lag"}
         Decoder decision strategy; `lag` frames of delay for fixed-lag.
     lag : int
@@ -267,40 +240,27 @@ class Reconstructor:
                             input_deltas=bool(input_deltas), calibration=calibration,
                             calibration_seconds=float(calibration_seconds), network=network,
                             assignment=assignment, shrinkage=float(shrinkage))
-        n_static = int(manifest["n_static"])
-        vec_size = int(manifest["vec_size"])
+        n_static, vec_size = manifest.n_static, manifest.vec_size
         if model_set.options.vec_size != vec_size:
             raise GaitkitError(f"the models have vector size {model_set.options.vec_size}, "
                                f"the corpus manifest {vec_size}")
-        n_windows = vec_size // n_static
+        n_windows = len(manifest.blocks)
         self.n_static = n_static
-        in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
-        out_static = np.asarray(manifest["mask"]["output_static"], dtype=np.intp)
+        in_static, out_static = manifest.input_static, manifest.output_static
         if in_static.size == 0 or out_static.size == 0:
             raise GaitkitError("the corpus manifest has an empty input or output mask")
         self.in_static, self.out_static = in_static, out_static
-        columns = manifest["columns"]
-        self.input_names = [columns[i] for i in in_static]
-        self.output_names = [columns[i] for i in out_static]
+        self.input_names, self.output_names = manifest.input_names, manifest.output_names
         self.input_dim, self.output_dim = in_static.size, out_static.size
-        self.frame_rate = float(manifest["frame_rate"])
+        self.frame_rate = manifest.frame_rate
         if input_deltas and n_windows < 2:
             raise UsageError("input deltas asked for, but the corpus has no deltas")
         windows = corpus_windows(manifest)
         x_dims = stacked_dims(in_static, n_static, 2 if input_deltas else 1)
         y_dims = stacked_dims(out_static, n_static, n_windows)
         self.x_dims, self.y_dims = x_dims, y_dims
-        # network, decoder
-        labels = list(manifest.get("labels") or model_set.names)
-        if network == "alternating":
-            net = alternating(model_set, labels)
-        elif network == "free-loop":
-            net = free_loop(model_set, labels)
-        elif network == "grammar":
-            raise UsageError("the realtime decoder needs a network without end: "
-                             "alternating or free-loop (a grammar network is for offline decoding)")
-        else:
-            raise UsageError(f"unknown network {network!r} (choose alternating, free-loop)")
+        # network, decoder: a realtime decoder needs a network without end
+        net = named_network(network, model_set, list(manifest.labels), online=True)
         self.decoder = OnlineDecoder(net, dims=x_dims, strategy=strategy, lag=lag)
         # mapping, once per state and mask
         gaussians, state_labels = [], []
@@ -348,8 +308,8 @@ class Reconstructor:
     def from_model_dir(cls, model_dir, **kwargs) -> "Reconstructor":
         """Build from a ``gaitkit train`` folder (see :func:`load_model_dir`)."""
         model_set, manifest, stats = load_model_dir(model_dir)
-        if "mean" in stats:
-            kwargs.setdefault("train_mean", stats["mean"])
+        if stats is not None:
+            kwargs.setdefault("train_mean", stats.mean)
         return cls(model_set, manifest, **kwargs)
 
     # -- stream state -------------------------------------------------------

@@ -34,6 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gaitkit.corpus.columns import parse_column
+from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import UsageError
 from gaitkit.realtime.osc import (OSCFormatError, decode_packet, encode_message, iter_messages,
                                   osc_string)
@@ -50,12 +52,6 @@ __all__ = [
     "read_manifest_spec",
     "write_outputs",
 ]
-
-_ROOT_AXES = {"px": "position", "py": "position", "pz": "position",
-              "height": "height_velocity", "vfwd": "height_velocity",
-              "vside": "height_velocity"}
-_ROT_AXES = ("rx", "ry", "rz")
-
 
 @dataclass(frozen=True, eq=False)
 class Take:
@@ -112,17 +108,16 @@ def bvh_input_frames(motion, input_names, spec=None) -> np.ndarray:
         return features[:, [column[n] for n in names]]
     joints, root_modes, root_joints = [], set(), set()
     for name in names:
-        joint, dot, axis = name.rpartition(".")
-        if not dot or not joint:
-            raise UsageError(f"input dimension {name!r} is not '<joint>.<axis>'")
-        if axis in _ROT_AXES:
-            if joint not in joints:
-                joints.append(joint)
-        elif axis in _ROOT_AXES:
-            root_modes.add(_ROOT_AXES[axis])
-            root_joints.add(joint)
+        column = parse_column(name, "input dimension")
+        if column.kind == "rotation":
+            if column.joint not in joints:
+                joints.append(column.joint)
+        elif column.root_mode is not None:
+            root_modes.add(column.root_mode)
+            root_joints.add(column.joint)
         else:
-            raise UsageError(f"input dimension {name!r}: unknown axis {axis!r}")
+            raise UsageError(f"input dimension {name!r}: a joint translation column needs "
+                             f"the corpus' feature spec (--manifest)")
     if len(root_modes) > 1 or len(root_joints) > 1:
         raise UsageError(f"the input dimensions mix root features: {sorted(root_modes)} "
                          f"of {sorted(root_joints)}")
@@ -161,46 +156,7 @@ def read_manifest_spec(path):
     -------
     gaitkit.mocap.features.FeatureSpec
     """
-    spec = _read_manifest(path)[0]
-    if spec is None:
-        raise UsageError(f"the manifest {os.fspath(path)} has no 'features' entry "
-                         "(the feature spec)")
-    return spec
-
-
-def _read_manifest(path):
-    """(feature spec, input static column indices) of a corpus manifest."""
-    import json
-
-    from gaitkit.errors import HTKFormatError
-    from gaitkit.mocap.features import FeatureSpec
-
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        path = os.path.join(path, "manifest.json")
-    try:
-        with open(path, encoding="utf-8") as f:
-            manifest = json.load(f)
-    except OSError as exc:
-        raise UsageError(f"cannot read the manifest {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise HTKFormatError(f"not JSON: {exc.msg}", path, line=exc.lineno,
-                             column=exc.colno) from None
-    if not isinstance(manifest, dict):
-        raise HTKFormatError("a corpus manifest is a JSON object", path)
-    spec = None
-    if "features" in manifest:
-        try:
-            spec = FeatureSpec.from_dict(manifest["features"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise HTKFormatError(f"the 'features' entry is not a feature spec: {exc}",
-                                 path) from None
-    mask = manifest.get("mask")
-    input_static = mask.get("input_static") if isinstance(mask, dict) else None
-    if input_static is not None and not (
-            isinstance(input_static, list) and all(isinstance(i, int) for i in input_static)):
-        raise HTKFormatError("'mask.input_static' is a list of column numbers", path)
-    return spec, list(input_static or [])
+    return Manifest.read(path).features
 
 
 def load_take(path, *, input_names=None, frame_rate=None, columns=None, spec=None) -> Take:
@@ -674,13 +630,11 @@ def replay_file(path, to, *, listen=("127.0.0.1", 0), fast: bool = False, window
     names = str(status.get("input_names", "")).split()
     spec = None
     if manifest is not None:
-        spec, input_static = _read_manifest(manifest)
-        if spec is None and os.fspath(path).lower().endswith(".bvh"):
-            raise UsageError(f"the manifest {os.fspath(manifest)} has no 'features' entry "
-                             "(the feature spec) to read a BVH take with")
+        corpus = Manifest.read(manifest)
+        spec = corpus.features
         if columns is None and not os.fspath(path).lower().endswith(".bvh"):
             # a corpus parameter file holds every dimension: send the input statics
-            columns = ",".join(str(i) for i in input_static)
+            columns = ",".join(str(i) for i in corpus.input_static)
     take = load_take(path, input_names=names or None, frame_rate=status.get("frame_rate"),
                      columns=columns, spec=spec)
     # the same port again, so that a server with --send-to this port answers here

@@ -15,14 +15,20 @@ import time
 
 import numpy as np
 
-from gaitkit.decode.network import alternating, free_loop
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.corpus.modeldir import ModelDir
+from gaitkit.decode.network import NETWORKS, named
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.decode.results import Scorer
 from gaitkit.decode.viterbi import StateScorer, viterbi
 from gaitkit.decode.viterbi import decode as viterbi_decode
 from gaitkit.errors import UsageError
-from gaitkit.htk.label import Label, Transcription, write_mlf
-from gaitkit.realtime.reconstructor import load_model_dir
+from gaitkit.fileio import atomic_write
+from gaitkit.htk.dictionary import read_dict
+from gaitkit.htk.grammar import read_grammar
+from gaitkit.htk.label import Label, Transcription, read_mlf, write_mlf
+from gaitkit.htk.param import read_param
+from gaitkit.recipe.train import Backend
 from gaitkit.synth.mapping import stacked_dims
 
 __all__ = ["STRATEGIES", "decode_corpus", "runs_to_labels"]
@@ -49,59 +55,46 @@ def runs_to_labels(models, states, samp_period):
     return labels
 
 
-NETWORKS = ("alternating", "free-loop", "grammar")
-
-
-def _network(model_set, labels, kind, corpus_dir=None, manifest=None):
-    if kind == "alternating":
-        return alternating(model_set, labels)
-    if kind == "free-loop":
-        return free_loop(model_set, labels)
+def corpus_network(kind, model_set, corpus: Manifest, corpus_dir):
+    """The recognition network `kind` over the corpus' step models; for
+    ``"grammar"`` its HParse grammar and dictionary (``lists/grammar``,
+    ``lists/dict``)."""
+    grammar = dictionary = None
     if kind == "grammar":
-        from gaitkit.decode.network import from_lattice
-        from gaitkit.htk.grammar import compile_grammar, read_grammar
-        from gaitkit.htk.dictionary import read_dict
-        lists = manifest["lists"]
-        lattice = compile_grammar(read_grammar(os.path.join(corpus_dir, lists["grammar"])))
-        return from_lattice(lattice, read_dict(os.path.join(corpus_dir, lists["dict"])),
-                            model_set)
-    raise UsageError(f"unknown network {kind!r} (choose {', '.join(NETWORKS)})")
+        grammar = read_grammar(os.path.join(corpus_dir, corpus.lists["grammar"]))
+        dictionary = read_dict(os.path.join(corpus_dir, corpus.lists["dict"]))
+    return named(kind, model_set, list(corpus.labels), grammar=grammar, dictionary=dictionary)
 
 
-def _htk_offline(model_dir, corpus_dir, manifest, files, work):
+def _htk_offline(model_dir: ModelDir, corpus_dir, corpus: Manifest, files, work):
     """HParse + HVite -f on the corpus grammar; per take (models, states) per frame."""
-    from gaitkit.htk.label import read_mlf
-    from gaitkit.recipe.train import Backend
-
     backend = Backend("htk", tools=("hparse", "hvite"))
     os.makedirs(work, exist_ok=True)
-    lists = manifest["lists"]
+    lists = corpus.lists
     wdnet = os.path.join(work, "wdnet")
     backend.run("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
                            wdnet], os.path.join(work, "hparse.log"))
     scp = os.path.join(work, "decode.scp")
-    from gaitkit.fileio import atomic_write
     with atomic_write(scp, "w") as fh:
-        fh.write("".join(os.path.abspath(os.path.join(corpus_dir, f["param"])) + "\n"
+        fh.write("".join(os.path.abspath(os.path.join(corpus_dir, f.param)) + "\n"
                          for f in files))
     out = os.path.join(work, "states.mlf")
-    backend.run("hvite", ["-A", "-D", "-T", "1", "-f", "-H", os.path.join(model_dir, "hmmdefs"),
+    backend.run("hvite", ["-A", "-D", "-T", "1", "-f", "-H", model_dir.hmmdefs,
                           "-S", scp, "-i", out, "-w", wdnet,
-                          os.path.join(corpus_dir, lists["dict"]),
-                          os.path.join(model_dir, "models.list")],
+                          os.path.join(corpus_dir, lists["dict"]), model_dir.models_list],
                 os.path.join(work, "hvite.log"))
     mlf = read_mlf(out)
-    samp = int(manifest["samp_period"])
+    samp = corpus.samp_period
     result = {}
     for f in files:
-        trans = mlf.lookup(os.path.abspath(os.path.join(corpus_dir, f["param"])), "rec")
+        trans = mlf.lookup(os.path.abspath(os.path.join(corpus_dir, f.param)), "rec")
         models, states = [], []
         for lab in trans.labels:
             name, _, k = lab.name.partition("[")
             n = int(round((lab.end - lab.start) / samp))
             models += [name] * n
             states += [int(k.rstrip("]"))] * n
-        result[f["name"]] = (models, np.asarray(states))
+        result[f.name] = (models, np.asarray(states))
     return result
 
 
@@ -137,8 +130,6 @@ def decode_corpus(model_dir, corpus_dir, *, split="test", strategy="viterbi", la
         offline full-dimension alignment, %Correct / %Accuracy of the steps,
         per-frame decoding time (median, p99 in microseconds).
     """
-    from gaitkit.htk.param import read_param
-
     if strategy not in STRATEGIES:
         raise UsageError(f"unknown strategy {strategy!r} (choose {', '.join(STRATEGIES)})")
     if mask not in ("input", "all"):
@@ -148,21 +139,26 @@ def decode_corpus(model_dir, corpus_dir, *, split="test", strategy="viterbi", la
     if backend == "htk" and (strategy != "offline" or mask != "all"):
         raise UsageError("the HTK backend decodes offline on all dimensions "
                          "(strategy 'offline', mask 'all'); HTK has no online decoder")
-    model_set, manifest, _ = load_model_dir(model_dir)
+    if network not in NETWORKS:
+        raise UsageError(f"unknown network {network!r} (choose {', '.join(NETWORKS)})")
+    folder = ModelDir(model_dir)
+    model_set, trained_on, _ = folder.load()
     corpus_dir = os.fspath(corpus_dir)
-    files = [f for f in manifest["files"] if split == "all" or f["split"] == split]
+    corpus = Manifest.of_corpus(corpus_dir)
+    trained_on.check_compatible(corpus, model=folder.path, corpus=corpus_dir)
+    files = corpus.takes_of(split)
     if not files:
         raise UsageError(f"{corpus_dir}: no takes in the {split!r} split")
-    labels = list(manifest["labels"])
-    net = _network(model_set, labels, network, corpus_dir, manifest)
+    labels = list(corpus.labels)
+    net = corpus_network(network, model_set, corpus, corpus_dir)
     htk_paths = None
     if backend == "htk":
-        htk_paths = _htk_offline(os.fspath(model_dir), corpus_dir, manifest, files,
-                                 os.fspath(work_dir or os.path.join(model_dir, "decode")))
+        htk_paths = _htk_offline(folder, corpus_dir, corpus, files,
+                                 os.fspath(work_dir or folder.decode_dir))
     dims = None
     if mask == "input":
-        dims = stacked_dims(manifest["mask"]["input_static"], int(manifest["n_static"]), 1)
-    samp = int(manifest["samp_period"])
+        dims = stacked_dims(corpus.input_static, corpus.n_static, 1)
+    samp = corpus.samp_period
     scorer = Scorer(labels)
     scorer_masked = None
     if strategy == "offline" and dims is not None:
@@ -170,16 +166,16 @@ def decode_corpus(model_dir, corpus_dir, *, split="test", strategy="viterbi", la
     entries, takes, times = {}, [], []
     agree_total = frames_total = 0
     for f in files:
-        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
         t_ref = time.perf_counter()
         ref_path = viterbi_decode(net, data)
         t_ref = (time.perf_counter() - t_ref) / data.shape[0]
         ref_models = [str(net.state_model[j]) for j in ref_path.states]
         ref_states = np.asarray(net.state_num)[ref_path.states]
         if htk_paths is not None:
-            models, states = htk_paths[f["name"]]
+            models, states = htk_paths[f.name]
             if len(models) != data.shape[0]:
-                raise UsageError(f"HVite's alignment of {f['name']} has {len(models)} frames, "
+                raise UsageError(f"HVite's alignment of {f.name} has {len(models)} frames, "
                                  f"the file {data.shape[0]}")
             times.append(np.full(data.shape[0], np.nan))
         elif strategy == "offline":
@@ -210,10 +206,10 @@ def decode_corpus(model_dir, corpus_dir, *, split="test", strategy="viterbi", la
         agree_total += agree
         frames_total += data.shape[0]
         rec = runs_to_labels(models, states, samp)
-        ref = [lab for _, _, lab in f["steps"]]
-        counts = scorer.add(f["name"], ref, [lab.name for lab in rec])
-        entries[f"{f['param'].rsplit('.', 1)[0]}.rec"] = Transcription.from_labels(rec)
-        takes.append({"name": f["name"], "frames": int(data.shape[0]),
+        ref = [lab for _, _, lab in f.steps]
+        counts = scorer.add(f.name, ref, [lab.name for lab in rec])
+        entries[f"{f.param.rsplit('.', 1)[0]}.rec"] = Transcription.from_labels(rec)
+        takes.append({"name": f.name, "frames": int(data.shape[0]),
                       "frame_agreement": agree / data.shape[0],
                       "steps_ref": len(ref), "steps_rec": len(rec),
                       "hits": counts.hits, "errors": counts.errors})

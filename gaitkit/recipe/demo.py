@@ -18,6 +18,7 @@ import json
 import os
 import time
 
+from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError
 from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.recipe.config import config_digest, load_config, reconstructor_options
@@ -82,18 +83,17 @@ def run_demo(out_dir, config=None, *, plots=True, progress=None) -> dict:
     step("train")
     # 3. reconstruct every test take
     t0 = time.perf_counter()
-    with open(os.path.join(corpus, "manifest.json"), encoding="utf-8") as f:
-        manifest = json.load(f)
-    test = [f for f in manifest["files"] if f["split"] == "test"]
+    manifest = Manifest.of_corpus(corpus)
+    test = manifest.takes_of("test")
     if not test:
         raise GaitkitError("the demo corpus has no test takes")
     options = reconstructor_options(config)
     rec_dir = os.path.join(out_dir, "reconstructed")
     rec_stats = []
     for f in test:
-        src = os.path.join(corpus, "bvh", f["name"] + ".bvh")
-        rec_stats.append(reconstruct_file(models, src, os.path.join(rec_dir, f["name"] + ".bvh"),
-                                          stats_path=os.path.join(rec_dir, f["name"] + ".json"),
+        src = os.path.join(corpus, "bvh", f.name + ".bvh")
+        rec_stats.append(reconstruct_file(models, src, os.path.join(rec_dir, f.name + ".bvh"),
+                                          stats_path=os.path.join(rec_dir, f.name + ".json"),
                                           **options))
     timings["reconstruct"] = time.perf_counter() - t0
     step("reconstruct")
@@ -127,8 +127,8 @@ def run_demo(out_dir, config=None, *, plots=True, progress=None) -> dict:
     med = sorted(r["timing"]["median_us"] for r in rec_stats)[len(rec_stats) // 2]
     p99 = max(r["timing"]["p99_us"] for r in rec_stats)
     lines = [f"gaitkit demo in {out_dir}:",
-             f"  corpus   {len(manifest['files'])} synthetic takes ({len(test)} test), "
-             f"{manifest['vec_size']} dims",
+             f"  corpus   {len(manifest.takes)} synthetic takes ({len(test)} test), "
+             f"{manifest.vec_size} dims",
              f"  models   {models}/hmmdefs"
              + (f" (HERest log prob/frame {train_report['log_prob_per_frame']:.2f})"
                 if "log_prob_per_frame" in train_report else ""),

@@ -28,17 +28,22 @@ from __future__ import annotations
 import json
 import os
 import re
+import warnings
 
 import numpy as np
 
-from gaitkit.errors import UsageError
+from gaitkit.corpus.columns import rotation_joints
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.corpus.modeldir import ModelDir
+from gaitkit.errors import GaitkitWarning, UsageError
 from gaitkit.fileio import atomic_write
+from gaitkit.htk.param import read_param
 from gaitkit.mocap import features as F
 from gaitkit.mocap.skeleton import forward_kinematics
 from gaitkit.recipe.baselines import GaussianMixtureRegression, RidgeRegression, stack_context
 from gaitkit.recipe.metrics import geodesic_angle, jerk_ratio, position_error
 from gaitkit.recipe.reconstruct import replay_features
-from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
+from gaitkit.realtime.reconstructor import Reconstructor
 
 __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "TakeScorer", "reconstructor_row",
            "regression_row", "evaluate", "format_table", "take_style", "load_takes"]
@@ -80,17 +85,13 @@ def take_style(name: str, style=None) -> str:
     return base.split("walk_", 1)[-1] if "walk_" in base else base
 
 
-def load_takes(corpus_dir, manifest, split):
-    """Static features of every take of a split: list of (name, style, statics)."""
-    from gaitkit.htk.param import read_param
-
-    n_static = int(manifest["n_static"])
+def load_takes(corpus_dir, manifest: Manifest, split):
+    """Static features of every take of a split of the corpus in `corpus_dir`
+    (whose manifest is `manifest`): list of (name, style, statics)."""
     out = []
-    for f in manifest["files"]:
-        if f["split"] != split:
-            continue
-        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
-        out.append((f["name"], take_style(f["name"], f.get("style")), data[:, :n_static]))
+    for f in manifest.takes_of(split):
+        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
+        out.append((f.name, take_style(f.name, f.style), data[:, :manifest.n_static]))
     return out
 
 
@@ -98,23 +99,18 @@ class TakeScorer:
     """Metrics of reconstructed output statics against the real ones, and
     the style classifier (trained on the real legs of `train_takes`)."""
 
-    def __init__(self, manifest, train_takes):
+    def __init__(self, manifest: Manifest, train_takes):
         self.manifest = manifest
-        self.spec = F.FeatureSpec.from_dict(manifest["features"])
-        self.out_static = np.asarray(manifest["mask"]["output_static"], dtype=np.intp)
-        cols = [manifest["columns"][i] for i in self.out_static]
-        joints = []
-        for c in cols:
-            j = c.rsplit(".", 1)[0]
-            if c.endswith(".rx") and all(f"{j}.{a}" in cols for a in ("ry", "rz")):
-                joints.append(j)
-        self.rot_cols = np.array([[cols.index(f"{j}.{a}") for a in ("rx", "ry", "rz")]
-                                  for j in joints], dtype=np.intp).reshape(-1, 3)
+        self.spec = manifest.features
+        self.out_static = np.asarray(manifest.output_static, dtype=np.intp)
+        rot = rotation_joints(manifest.output_names)
+        joints = [j for j, _ in rot]
+        self.rot_cols = np.array([cols for _, cols in rot], dtype=np.intp).reshape(-1, 3)
         sk = self.spec.skeleton
         root = self.spec.root_joint
         self.leg_idx = [sk.index(j) for j in joints if j != root]
-        self.frame_time = float(manifest["frame_time"])
-        self.frame_rate = float(manifest["frame_rate"])
+        self.frame_time = manifest.frame_time
+        self.frame_rate = manifest.frame_rate
         # style classifier: nearest centroid on standardised per-take descriptors
         desc = np.array([self._descriptor(s[:, self.out_static]) for _, _, s in train_takes])
         styles = [st for _, st, _ in train_takes]
@@ -208,9 +204,13 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     Parameters
     ----------
     corpus_dir : str or os.PathLike
-        The prepared corpus (its ``test`` split is evaluated).
+        The prepared corpus: its own ``test`` takes are evaluated, the
+        style classifier and the baselines trained on its ``train`` takes.
     model_dir : str or os.PathLike
-        Models trained on the corpus' ``train`` split.
+        Models trained on a corpus of the same features, dimensions,
+        skeleton and frame rate (checked: :meth:`Manifest.check_compatible`),
+        normally this corpus' ``train`` split; a warning says when test
+        takes of the corpus were among the model's training takes.
     conditions : sequence of (str, dict)
         Reconstructor options per row, over `base_options`.
     baselines : bool
@@ -228,21 +228,35 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
         ``{"rows": [...], "chance": 1/n_styles, "test_takes": [...]}``.
     """
     corpus_dir = os.fspath(corpus_dir)
-    model_set, manifest, stats = load_model_dir(model_dir)
-    train = load_takes(corpus_dir, manifest, "train")
-    test = load_takes(corpus_dir, manifest, "test")
+    folder = ModelDir(model_dir)
+    model_set, trained_on, stats = folder.load()
+    corpus = Manifest.of_corpus(corpus_dir)
+    trained_on.check_compatible(corpus, model=folder.path, corpus=corpus_dir)
+    train = load_takes(corpus_dir, corpus, "train")
+    test = load_takes(corpus_dir, corpus, "test")
     if not test:
         raise UsageError(f"{corpus_dir}: the corpus has no test takes to evaluate "
                          f"(prepare it with a test pattern)")
-    scorer = TakeScorer(manifest, train)
-    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
+    if not train:
+        raise UsageError(f"{corpus_dir}: the corpus has no training takes (the style "
+                         f"classifier and the baselines are trained on them)")
+    seen = {t.name for t in trained_on.takes_of("train")}
+    held_in = [name for name, _, _ in test if name in seen]
+    if held_in:
+        warnings.warn(f"{len(held_in)} of the {len(test)} test takes of {corpus_dir} "
+                      f"({', '.join(held_in[:3])}{' ...' if len(held_in) > 3 else ''}) were "
+                      f"training takes of the model {folder.path}: the figures are not "
+                      f"held-out", GaitkitWarning, stacklevel=2)
+    scorer = TakeScorer(corpus, train)
+    in_static = np.asarray(corpus.input_static, dtype=np.intp)
     out_static = scorer.out_static
     rows = []
     base = dict(base_options or {})
     for name, opts in conditions:
         if progress:
             progress(name)
-        rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"),
+        rec = Reconstructor(model_set, trained_on,
+                            train_mean=stats.mean if stats is not None else None,
                             **dict(base, **opts))
         rows.append(reconstructor_row(name, rec, test, scorer))
     if baselines:

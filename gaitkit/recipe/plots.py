@@ -17,6 +17,8 @@ import os
 
 import numpy as np
 
+from gaitkit.corpus.columns import column_unit, rotation_joints, split_column
+from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write
 
@@ -83,8 +85,6 @@ def _check_rate(frame_rate):
     return rate
 
 
-_ROTATION_AXES = ("rx", "ry", "rz")
-_VELOCITY_AXES = ("vfwd", "vside")
 #: unit -> (panel name suffix, y label, scale from the feature's unit)
 _UNITS = {"deg": ("", "rotation (deg)", 180.0 / np.pi),
           "unit": (" translation", "position (unit)", 1.0),
@@ -94,10 +94,8 @@ _UNITS = {"deg": ("", "rotation (deg)", 180.0 / np.pi),
 def _unit_of(name):
     """``deg`` for a rotation column (radians in the features), ``unit/s``
     for a root velocity, ``unit`` (the skeleton's) for a position."""
-    axis = _axis_name(name)
-    if axis in _ROTATION_AXES:
-        return "deg"
-    return "unit/s" if axis in _VELOCITY_AXES else "unit"
+    unit = column_unit(name)
+    return "deg" if unit == "rad" else unit
 
 
 def _groups(names):
@@ -105,15 +103,13 @@ def _groups(names):
     ``Joint.rx .ry .rz`` of a joint, or its translation or velocity columns."""
     groups = {}
     for k, n in enumerate(names):
-        unit = _unit_of(n)
-        key = str(n).rsplit(".", 1)[0] + _UNITS[unit][0]
+        key = split_column(n)[0] + _UNITS[_unit_of(n)][0]
         groups.setdefault(key, []).append(k)
     return groups
 
 
 def _axis_name(name):
-    parts = str(name).rsplit(".", 1)
-    return parts[1] if len(parts) == 2 else str(name)
+    return split_column(name)[1] or str(name)
 
 
 # -- trajectories --------------------------------------------------------------
@@ -755,7 +751,9 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     _figure(1, 1)            # fail early, before any work, without matplotlib
     options = dict(options or {})
     rec = Reconstructor.from_model_dir(model_dir, **options)
-    manifest = rec.manifest
+    manifest = Manifest.of_corpus(corpus_dir)
+    rec.manifest.check_compatible(manifest, model=os.fspath(model_dir),
+                                  corpus=os.fspath(corpus_dir))
     tests = load_takes(os.fspath(corpus_dir), manifest, "test")
     if not tests:
         raise UsageError(f"{os.fspath(corpus_dir)}: the corpus has no test takes to plot")
@@ -767,7 +765,7 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
             raise UsageError(f"no test take {take!r} in {os.fspath(corpus_dir)} (test takes: "
                              f"{', '.join(t[0] for t in tests)})")
         name, style, statics = found[0]
-    entry = next(f for f in manifest["files"] if f["name"] == name)
+    entry = manifest.take(name)
     in_static, out_static = rec.in_static, rec.out_static
     x = statics[:, in_static]
     y_real = statics[:, out_static]
@@ -793,12 +791,11 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
                       input_names=rec.input_names,
                       title=f"{name}: real vs reconstructed outputs ({mode}, "
                             f"P{rec.options['past']} F{rec.options['future']})")
-    plot_states(paths[1], result.labels, result.states, rate, reference=entry.get("steps"),
+    plot_states(paths[1], result.labels, result.states, rate, reference=list(entry.steps),
                 title=f"{name}: decoded steps and states")
-    joints = [j for j in _groups(names)
-              if all(f"{j}.{a}" in names for a in ("rx", "ry", "rz"))]
-    cols = np.array([[names.index(f"{j}.{a}") for a in ("rx", "ry", "rz")] for j in joints],
-                    dtype=np.intp).reshape(-1, 3)
+    rot = rotation_joints(names)
+    joints = [j for j, _ in rot]
+    cols = np.array([c for _, c in rot], dtype=np.intp).reshape(-1, 3)
     errs = []
     if ridge is not None:
         conds.append("ridge (frame-wise)")
@@ -808,16 +805,16 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     plot_joint_errors(paths[2], joints, errs, unit="deg", conditions=conds,
                       title=f"{name}: geodesic rotation error per joint over "
                             f"{statics.shape[0]} frames")
-    spec = F.FeatureSpec.from_dict(manifest["features"])
-    frame_time = float(manifest["frame_time"])
-    origin = entry.get("origin")
+    spec = manifest.features
+    frame_time = manifest.frame_time
+    origin = entry.origin
     full = statics.copy()
     full[:, out_static] = result.outputs
     pos_real = forward_kinematics(spec.skeleton, F.features_to_pose(
         statics, spec, frame_time=frame_time, origin=origin))[0]
     pos_rec = forward_kinematics(spec.skeleton, F.features_to_pose(
         full, spec, frame_time=frame_time, origin=origin))[0]
-    frames = _cycle_frames(entry.get("steps"), statics.shape[0])
+    frames = _cycle_frames(list(entry.steps), statics.shape[0])
     plot_stick_strip(paths[3], spec.skeleton.parents, pos_real, pos_rec, frames,
                      names=spec.skeleton.names, centre=spec.skeleton.index(spec.root_joint),
                      frame_rate=rate,

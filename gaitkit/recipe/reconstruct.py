@@ -14,6 +14,7 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from gaitkit.corpus.columns import rotation_joints
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.mocap import features as F
@@ -91,13 +92,6 @@ def replay_features(reconstructor: Reconstructor, inputs) -> ReplayResult:
     return ReplayResult(out, labels, states, times, wall)
 
 
-def _spec_of(manifest):
-    try:
-        return F.FeatureSpec.from_dict(manifest["features"])
-    except (KeyError, TypeError) as exc:
-        raise UsageError(f"the model's manifest has no usable feature description ({exc})") from None
-
-
 def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
     """Reconstruct the output joints of `motion` from its input joints.
 
@@ -115,11 +109,12 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
         At the model's frame rate.
     """
     manifest = reconstructor.manifest
-    spec = _spec_of(manifest)
+    spec = manifest.features
     if motion.skeleton.names != spec.skeleton.names:
         missing = [j for j in spec.joints if j not in motion.skeleton.names]
         raise UsageError(f"take {motion.name or '<motion>'} has another skeleton than the "
                          f"model's corpus" + (f" (no joint {missing[0]})" if missing else ""))
+    manifest.check_skeleton(motion.skeleton, f"take {motion.name or '<motion>'}")
     source = motion
     if abs(motion.fps - reconstructor.frame_rate) > 1e-3 * reconstructor.frame_rate:
         motion = F.resample(motion, reconstructor.frame_rate)
@@ -135,12 +130,8 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion):
         i0 = np.clip(np.floor(t + 1e-9).astype(np.intp), 0, n - 1)
         i1 = np.minimum(i0 + 1, n - 1)
         w = np.where(i0 == i1, 0.0, np.clip(t - i0, 0.0, 1.0))[:, None]
-    for col in reconstructor.output_names:
-        joint, axis = col.rsplit(".", 1)
-        if axis != "rx":
-            continue
-        cols = [reconstructor.output_names.index(f"{joint}.{a}") for a in ("rx", "ry", "rz")]
-        r = Rotation.from_rotvec(result.outputs[:, cols])
+    for joint, cols in rotation_joints(reconstructor.output_names):
+        r = Rotation.from_rotvec(result.outputs[:, list(cols)])
         if source is not motion:
             r0, r1 = r[i0], r[i1]
             r = r0 * Rotation.from_rotvec((r0.inv() * r1).as_rotvec() * w)
@@ -180,7 +171,7 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
              "timing": result.stats(rec.frame_rate)}
     if labels_path is not None:
         from gaitkit.htk.label import Label, Transcription, write_lab
-        samp = int(rec.manifest["samp_period"])
+        samp = rec.manifest.samp_period
         labs, start = [], 0
         for t in range(1, len(result.labels) + 1):
             if t == len(result.labels) or result.labels[t] != result.labels[start] or \

@@ -16,11 +16,16 @@ import os
 
 import numpy as np
 
+from gaitkit.corpus.modeldir import ModelDir
 from gaitkit.errors import UsageError
-from gaitkit.htk.label import Label
+from gaitkit.fileio import atomic_write
+from gaitkit.htk.deltas import write_window
+from gaitkit.htk.label import AuxLabel, Label, Transcription, write_mlf
+from gaitkit.htk.param import write_param
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import write_bvh
-from gaitkit.realtime.reconstructor import corpus_windows, load_model_dir
+from gaitkit.realtime.reconstructor import corpus_windows
+from gaitkit.recipe.train import Backend
 from gaitkit.synth.hmgens import (PdfStream, durations_from_alignment,
                                   durations_from_transitions, generate)
 from gaitkit.synth.mapping import state_gaussian
@@ -39,24 +44,17 @@ def _segments(labels, model_set, samp_period):
 
 
 def _window_file(path, window):
-    from gaitkit.fileio import atomic_write
-
     coef = window.coefficients
     if window.left != -window.right:
         # HTS centres a window file's coefficients: pad the short side with zeros
         half = max(-window.left, window.right)
         coef = np.concatenate([np.zeros(half + window.left), coef,
                                np.zeros(half - window.right)])
-    with atomic_write(path, "w") as f:
-        f.write(f"{coef.size} " + " ".join(repr(float(c)) for c in coef) + "\n")
+    write_window(path, coef)
 
 
-def _htk_hmgens(model_dir, segments, n_static, windows, samp, name, work):
+def _htk_hmgens(model_dir: ModelDir, segments, n_static, windows, samp, name, work):
     """HTS's HMGenS -s on the durations of `segments`; the generated statics."""
-    from gaitkit.fileio import atomic_write
-    from gaitkit.htk.label import AuxLabel, Transcription, write_mlf
-    from gaitkit.recipe.train import Backend
-
     backend = Backend("htk", tools=("hmgens",))
     os.makedirs(os.path.join(work, "gen"), exist_ok=True)
     names = []
@@ -78,9 +76,9 @@ def _htk_hmgens(model_dir, segments, n_static, windows, samp, name, work):
     mlf = os.path.join(work, "states.mlf")
     write_mlf(mlf, {f"*/{name}.rec": Transcription.from_labels(labels)})
     backend.run("hmgens", ["-A", "-D", "-T", "1", "-C", cfg, "-B", "-s", "-c", "0",
-                           "-f", str(samp), "-H", os.path.join(model_dir, "hmmdefs"),
+                           "-f", str(samp), "-H", model_dir.hmmdefs,
                            "-I", mlf, "-X", "rec", "-M", os.path.join(work, "gen"),
-                           os.path.join(model_dir, "models.list"), os.path.join(work, name)],
+                           model_dir.models_list, os.path.join(work, name)],
                 os.path.join(work, "hmgens.log"))
     raw = np.fromfile(os.path.join(work, "gen", name + ".par"), dtype=">f4")
     if raw.size != frame * n_static:
@@ -119,8 +117,6 @@ def synthesise_labels(model_dir, labels, out_base, *, mode="batch", past=20, cur
     dict
         Frames generated, the paths written and the durations used.
     """
-    from gaitkit.htk.param import write_param
-
     if mode not in MODES:
         raise UsageError(f"unknown mode {mode!r} (choose batch, reactive)")
     if backend not in ("gaitkit", "htk"):
@@ -133,13 +129,18 @@ def synthesise_labels(model_dir, labels, out_base, *, mode="batch", past=20, cur
         raise UsageError(f"unknown covariance {covariance!r} (choose full, diag)")
     if backend == "htk" and mode != "batch":
         raise UsageError("the HTK backend generates in batch (HMGenS); reactive is gaitkit's")
-    model_set, manifest, _ = load_model_dir(model_dir)
+    folder = ModelDir(model_dir)
+    model_set, manifest, _ = folder.load()
     labels = [lab if isinstance(lab, Label) else Label(None, None, str(lab)) for lab in labels]
     if not labels:
         raise UsageError("no labels to synthesise")
-    samp = int(manifest["samp_period"])
+    unknown = sorted({lab.name.partition("[")[0] for lab in labels} - set(model_set.names))
+    if unknown:
+        raise UsageError(f"no model {unknown[0]!r} in {folder.path} (its models: "
+                         f"{', '.join(model_set.names)})")
+    samp = manifest.samp_period
     segments = _segments(labels, model_set, samp)
-    n_static = int(manifest["n_static"])
+    n_static = manifest.n_static
     windows = corpus_windows(manifest)
     out_base = os.fspath(out_base)
     # Per state (mean, precision) as batch MLPG takes them: a
@@ -157,7 +158,7 @@ def synthesise_labels(model_dir, labels, out_base, *, mode="batch", past=20, cur
         return g.mean, 1.0 / (np.diag(g.covariance()) if g.is_full else g.variance)
 
     if backend == "htk":
-        statics = _htk_hmgens(os.fspath(model_dir), segments, n_static, windows, samp,
+        statics = _htk_hmgens(folder, segments, n_static, windows, samp,
                               os.path.basename(out_base), out_base + "_hmgens")
     elif mode == "batch" and (full or not any_full):
         gen = generate(model_set, segments, [PdfStream((0,), n_static, "par", windows)])
@@ -180,8 +181,7 @@ def synthesise_labels(model_dir, labels, out_base, *, mode="batch", past=20, cur
         rows.extend(engine.flush())
         statics = np.asarray(rows)
     write_param(out_base + ".htk", statics.astype(np.float32), samp, "USER")
-    spec = F.FeatureSpec.from_dict(manifest["features"])
-    motion = F.features_to_motion(statics, spec, frame_time=float(manifest["frame_time"]),
+    motion = F.features_to_motion(statics, manifest.features, frame_time=manifest.frame_time,
                                   name=os.path.basename(out_base))
     write_bvh(out_base + ".bvh", motion)
     return {"frames": int(statics.shape[0]), "param": out_base + ".htk",

@@ -6,13 +6,10 @@ in-house mirrors (in process) or, with ``backend="htk"``, HTK's own tools
 found on ``PATH`` or in ``$HTK_BIN``.  gaitkit's later steps read the
 resulting MMF either way, so the two can be cross-checked.
 
-The model folder::
-
-    proto                 the prototype (flat, 0.6 stay / 0.4 next)
-    hcompv/ hinit/ hrest/ hmm0/ hmm1/ ...   every stage, with its log
-    hmmdefs               the final model set (copy of the last hmmN)
-    models.list, manifest.json (the corpus'), train_stats.json, recipe.json
-    work/train.scp        the training files (absolute paths)
+The model folder's layout is :class:`gaitkit.corpus.ModelDir`'s: the
+prototype, every stage with its log (``hcompv/ hinit/ hrest/ hmm0/
+hmm1/ ...``), the final ``hmmdefs``, ``models.list``, the corpus'
+``manifest.json``, ``train_stats.json`` and ``recipe.json``.
 
 Each stage records what it was run with (``.stamps/<stage>.json``); a rerun
 skips a stage whose command, settings and input files are unchanged and
@@ -29,8 +26,12 @@ import time
 
 import numpy as np
 
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.corpus.modeldir import ModelDir, TrainStats
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write, read_text_or_none
+from gaitkit.htk.hmmlist import write_hmm_list
+from gaitkit.htk.param import read_param
 from gaitkit.recipe.config import config_digest, load_config
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES"]
@@ -186,8 +187,8 @@ def _file_digest(paths):
 class _Stages:
     """Skip stages whose inputs and settings are unchanged."""
 
-    def __init__(self, model_dir, force=False):
-        self.dir = os.path.join(model_dir, ".stamps")
+    def __init__(self, model_dir: ModelDir, force=False):
+        self.folder = model_dir
         self.force = force
 
     def key(self, stage, argv, inputs):
@@ -196,7 +197,7 @@ class _Stages:
     def done(self, stage, key, outputs):
         if self.force:
             return False
-        path = os.path.join(self.dir, stage + ".json")
+        path = self.folder.stamp(stage)
         try:
             with open(path, encoding="utf-8") as f:
                 old = json.load(f)
@@ -205,22 +206,19 @@ class _Stages:
         return old.get("key") == key and all(os.path.exists(o) for o in outputs)
 
     def mark(self, stage, key, seconds):
-        with atomic_write(os.path.join(self.dir, stage + ".json"), "w") as f:
+        with atomic_write(self.folder.stamp(stage), "w") as f:
             json.dump({"key": key, "seconds": round(seconds, 3)}, f)
 
 
-def _train_stats(corpus_dir, manifest, files):
-    from gaitkit.htk.param import read_param
-
+def _train_stats(corpus_dir, files) -> TrainStats:
     total, s1, s2 = 0, None, None
     for f in files:
-        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
         s1 = data.sum(0) if s1 is None else s1 + data.sum(0)
         s2 = (data ** 2).sum(0) if s2 is None else s2 + (data ** 2).sum(0)
         total += data.shape[0]
     mean = s1 / total
-    return {"frames": int(total), "mean": mean.tolist(),
-            "std": np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)).tolist()}
+    return TrainStats(int(total), mean, np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)))
 
 
 def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=None) -> dict:
@@ -248,33 +246,28 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     config = config or load_config()
     tc = config["train"]
     corpus_dir, model_dir = os.fspath(corpus_dir), os.fspath(model_dir)
-    man_path = os.path.join(corpus_dir, "manifest.json")
-    if not os.path.isfile(man_path):
-        raise UsageError(f"{corpus_dir} is not a prepared corpus (no manifest.json); "
-                         f"run 'gaitkit prepare' first")
-    with open(man_path, encoding="utf-8") as f:
-        manifest = json.load(f)
-    train = [f for f in manifest["files"] if f["split"] == "train"]
+    manifest = Manifest.of_corpus(corpus_dir)
+    train = manifest.takes_of("train")
     if not train:
         raise UsageError(f"{corpus_dir}: the corpus has no training takes")
-    labels = manifest["labels"]
+    labels = list(manifest.labels)
     backend = Backend(tc["backend"])
-    os.makedirs(model_dir, exist_ok=True)
-    stages = _Stages(model_dir, force)
-    j = lambda *p: os.path.join(model_dir, *p)                       # noqa: E731
-    scp = j("work", "train.scp")
-    params = [os.path.abspath(os.path.join(corpus_dir, f["param"])) for f in train]
+    folder = ModelDir(model_dir)
+    folder.create()
+    stages = _Stages(folder, force)
+    j = folder.join
+    scp = folder.train_scp
+    params = [os.path.abspath(os.path.join(corpus_dir, f.param)) for f in train]
     new_scp = "".join(p + "\n" for p in params)
     old = read_text_or_none(scp)
     if old != new_scp:
         with atomic_write(scp, "w") as f:
             f.write(new_scp)
-    cfg = os.path.join(corpus_dir, manifest["lists"]["config"])
-    mlf = os.path.join(corpus_dir, manifest["lists"]["mlf"])
-    models_list = j("models.list")
-    with atomic_write(models_list, "w") as f:
-        f.write("".join(m + "\n" for m in labels))
-    empty_hed = j("work", "empty.hed")
+    cfg = os.path.join(corpus_dir, manifest.lists["config"])
+    mlf = os.path.join(corpus_dir, manifest.lists["mlf"])
+    models_list = folder.models_list
+    write_hmm_list(models_list, labels)
+    empty_hed = folder.empty_hed
     if not os.path.isfile(empty_hed):
         with atomic_write(empty_hed, "w") as f:
             f.write("")
@@ -306,11 +299,11 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
             progress(name, done[0], total)
 
     # proto
-    proto = j("proto")
-    proto_key = config_digest(manifest["vec_size"], manifest["parm_kind"], tc["states"],
+    proto = folder.proto
+    proto_key = config_digest(manifest.vec_size, manifest.parm_kind, tc["states"],
                               tc["covariance"])
     if force or not stages.done("proto", proto_key, [proto]):
-        write_proto(proto, manifest["vec_size"], manifest["parm_kind"], tc["states"],
+        write_proto(proto, manifest.vec_size, manifest.parm_kind, tc["states"],
                     tc["covariance"])
         stages.mark("proto", proto_key, 0.0)
     done[0] += 1
@@ -324,7 +317,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     cov = "FullC" if tc["covariance"] == "full" else "DiagC"
     with open(j("hcompv", "vFloors"), encoding="utf-8") as f:
         floors = f.read()
-    text = f"~o <VecSize> {manifest['vec_size']} <{manifest['parm_kind']}> <{cov}>\n" + floors
+    text = f"~o <VecSize> {manifest.vec_size} <{manifest.parm_kind}> <{cov}>\n" + floors
     if read_text_or_none(macros) != text:
         with atomic_write(macros, "w") as f:
             f.write(text)
@@ -361,10 +354,8 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                                                              "-M", d, models_list]
         stage(f"hmm{i}", "herest", argv, params + [mlf, j(f"hmm{i - 1}", "hmmdefs")],
               [os.path.join(d, "hmmdefs")], os.path.join(d, "herest.log"))
-    last = j(f"hmm{n_iter}", "hmmdefs")
-    with open(last, "rb") as src, atomic_write(j("hmmdefs"), "wb") as dst:
-        shutil.copyfileobj(src, dst)
-    log = os.path.join(os.path.dirname(last), "herest.log") if n_iter else None
+    folder.install_final(n_iter)
+    log = os.path.join(folder.hmm_dir(n_iter), "herest.log") if n_iter else None
     if log and os.path.isfile(log):
         for line in read_text_or_none(log).splitlines():
             if "average log prob per frame" in line.lower():
@@ -372,11 +363,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     report["log_prob_per_frame"] = float(line.split("=")[-1].split()[0])
                 except ValueError:
                     pass
-    with atomic_write(j("manifest.json"), "w") as f:
-        json.dump(manifest, f, indent=1)
-    with atomic_write(j("train_stats.json"), "w") as f:
-        json.dump(_train_stats(corpus_dir, manifest, train), f)
-    with atomic_write(j("recipe.json"), "w") as f:
-        json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
-                   "report": report}, f, indent=1)
+    folder.write_manifest(manifest)
+    folder.write_train_stats(_train_stats(corpus_dir, train))
+    folder.write_recipe(corpus_dir, config, report)
     return report

@@ -6,11 +6,12 @@ import pytest
 from click.testing import CliRunner
 
 from gaitkit.cli.prepare import prepare as prepare_cmd
+from gaitkit.corpus import Manifest
 from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.htk.label import read_lab, read_mlf
 from gaitkit.htk.param import parse_kind, read_param
 from gaitkit.mocap.bvh import read_bvh, write_bvh
-from gaitkit.mocap.features import FeatureSpec, extract_features, features_to_motion, resample
+from gaitkit.mocap.features import extract_features, features_to_motion, resample
 from gaitkit.recipe.prepare import PrepareConfig, prepare_corpus, prepare_synthetic
 
 from mocap_cmu import cmu_like
@@ -41,47 +42,48 @@ def test_cmu_like_120fps_prepares_at_30fps(cmu_files, tmp_path):
                                                          test_pattern="*proud"),
                          progress=lambda *a: seen.append(a[2:4]))
     assert seen == [("cmu_normal", "ok"), ("cmu_proud", "ok"), ("cmu_short", "excluded")]
-    assert man["frame_rate"] == pytest.approx(30.0) and man["samp_period"] == 333333
-    assert [e["name"] for e in man["excluded"]] == ["cmu_short"]
-    assert "no complete step" in man["excluded"][0]["reason"]
-    assert man["legs"]["hip_l"] == "lfemur" and man["legs"]["knee_r"] == "rtibia"
+    assert man.frame_rate == pytest.approx(30.0) and man.samp_period == 333333
+    assert [e.name for e in man.excluded] == ["cmu_short"]
+    assert "no complete step" in man.excluded[0].reason
+    assert man.legs.hip_l == "lfemur" and man.legs.knee_r == "rtibia"
     # masks by CMU names: arms and torso in, femurs and tibias out
-    groups = man["groups"]
-    assert {"lhumerus", "thorax", "head"} <= set(groups["input"])
-    assert {"lfemur", "rtibia", "root", "lhipjoint"} <= set(groups["output"])
-    dims = man["dimensions"]
-    assert len(dims) == man["vec_size"] == 3 * man["n_static"]
-    assert dims[0]["kind"] == "static" and dims[man["n_static"]]["kind"] == "delta"
-    assert dims[-1]["kind"] == "accel" and dims[-1]["name"].endswith(".accel")
-    assert man["columns"][-3:] == ["root.height", "root.vfwd", "root.vside"]
+    groups = man.groups
+    assert {"lhumerus", "thorax", "head"} <= set(groups.input)
+    assert {"lfemur", "rtibia", "root", "lhipjoint"} <= set(groups.output)
+    dims = man.dimensions
+    assert len(dims) == man.vec_size == 3 * man.n_static
+    assert dims[0].kind == "static" and dims[man.n_static].kind == "delta"
+    assert dims[-1].kind == "accel" and dims[-1].name.endswith(".accel")
+    assert man.columns[-3:] == ("root.height", "root.vfwd", "root.vside")
     for d in dims:
-        assert (d["index"] in man["mask"]["input"]) == (d["joint"] in groups["input"])
-        assert (d["index"] in man["mask"]["output"]) == (d["joint"] in groups["output"])
+        assert (d.index in man.input) == (d.joint in groups.input)
+        assert (d.index in man.output) == (d.joint in groups.output)
     # the parameter files hold the labelled frames of the 30 fps motion
-    spec = FeatureSpec.from_dict(man["features"])
-    for f in man["files"]:
-        p = read_param(out / f["param"])
+    spec = man.features
+    for f in man.takes:
+        p = read_param(out / f.param)
         assert p.parm_kind == parse_kind("USER_D_A") and p.samp_period == 333333
-        assert p.data.shape == (f["frames"], man["vec_size"])
-        m30 = resample(read_bvh(cmu_files / f"{f['name']}.bvh"), 30.0)
-        want = extract_features(m30, spec)[f["crop_start"]:f["crop_end"]].astype(np.float32)
-        np.testing.assert_array_equal(p.data[:, :man["n_static"]], want)
-        labs = read_lab(out / "labels" / "lab" / f"{f['name']}.lab").labels
-        assert [[lab.start // 333333, lab.end // 333333, lab.name] for lab in labs] == f["steps"]
-        assert labs[0].start == 0 and labs[-1].end == f["frames"] * 333333
+        assert p.data.shape == (f.frames, man.vec_size)
+        m30 = resample(read_bvh(cmu_files / f"{f.name}.bvh"), 30.0)
+        want = extract_features(m30, spec)[f.crop_start:f.crop_end].astype(np.float32)
+        np.testing.assert_array_equal(p.data[:, :man.n_static], want)
+        labs = read_lab(out / "labels" / "lab" / f"{f.name}.lab").labels
+        assert [(lab.start // 333333, lab.end // 333333, lab.name) for lab in labs] == \
+            list(f.steps)
+        assert labs[0].start == 0 and labs[-1].end == f.frames * 333333
         names = [lab.name for lab in labs]
         assert all(a != b for a, b in zip(names, names[1:]))
         # and back to BVH from the corpus' own statics
-        back = features_to_motion(p.data[:, :man["n_static"]].astype(np.float64), spec,
-                                  frame_time=man["frame_time"], origin=f["origin"])
-        ref = m30.positions()[f["crop_start"]:f["crop_end"]]
+        back = features_to_motion(p.data[:, :man.n_static].astype(np.float64), spec,
+                                  frame_time=man.frame_time, origin=f.origin)
+        ref = m30.positions()[f.crop_start:f.crop_end]
         assert np.max(np.abs(back.positions() - ref)) < 1e-2  # float32 storage
     assert (out / "lists" / "test.scp").read_text() == "param/cmu_proud.htk\n"
     assert (out / "lists" / "train.scp").read_text() == "param/cmu_normal.htk\n"
     mlf = read_mlf(out / "labels" / "steps.mlf")
     assert mlf.lookup("param/cmu_normal.htk").labels[0].name in ("L", "R")
     assert (out / "config" / "train.cfg").read_text() == "APPLYVFLOOR = T\n"
-    assert json.loads((out / "manifest.json").read_text()) == json.loads(json.dumps(man))
+    assert Manifest.read(out) == man
 
 
 def test_bvh_features_bvh_roundtrip_on_the_cmu_skeleton(cmu_walk):
@@ -105,9 +107,9 @@ def test_keep_going_reports_and_skips_the_bad_file(cmu_files, tmp_path):
     seen = []
     man = prepare_corpus([bad, cmu_files / "cmu_normal.bvh"], tmp_path / "c",
                          PrepareConfig(keep_going=True), progress=lambda *a: seen.append(a))
-    assert [f["name"] for f in man["files"]] == ["cmu_normal"]
-    assert man["failed"][0]["source"].endswith("cmu_broken.bvh")
-    assert "expected 'OFFSET'" in man["failed"][0]["error"]
+    assert [f.name for f in man.takes] == ["cmu_normal"]
+    assert man.failed[0].source.endswith("cmu_broken.bvh")
+    assert "expected 'OFFSET'" in man.failed[0].error
     assert seen[0][3] == "failed" and seen[0][:2] == (1, 2)
 
 
@@ -132,14 +134,14 @@ def test_bandai_corpus_matches_the_htk_reference(bandai_dir, shared_htk, tmp_pat
     tests = ",".join(f"*{f['name']}" for f in ref["files"] if f["split"] == "test")
     man = prepare_corpus([bandai_dir], tmp_path / "c",
                          PrepareConfig(joints=FIXTURE_JOINTS, test_pattern=tests))
-    assert [e["name"] for e in man["excluded"]] == ["dataset-1_walk_normal_002"]
-    assert man["columns"] == ref["columns"] and man["samp_period"] == ref["samp_period"]
-    mine = {f["name"]: f for f in man["files"]}
+    assert [e.name for e in man.excluded] == ["dataset-1_walk_normal_002"]
+    assert list(man.columns) == ref["columns"] and man.samp_period == ref["samp_period"]
+    mine = {f.name: f for f in man.takes}
     for f in ref["files"]:
         g = mine[f["name"]]
-        assert (g["crop_start"], g["crop_end"], g["steps"], g["split"]) == (
-            f["crop_start"], f["crop_end"], f["steps"], f["split"])
-        a = read_param(tmp_path / "c" / g["param"])
+        assert (g.crop_start, g.crop_end, g.steps, g.split) == (
+            f["crop_start"], f["crop_end"], tuple(map(tuple, f["steps"])), f["split"])
+        a = read_param(tmp_path / "c" / g.param)
         b = read_param(shared_htk / "param" / "USER_D_A" / f"{f['name']}.htk")
         assert a.header == b.header
         np.testing.assert_array_equal(a.data, b.data)
@@ -151,13 +153,13 @@ def test_bandai_corpus_matches_the_htk_reference(bandai_dir, shared_htk, tmp_pat
 def test_synthetic_corpus_prepares(tmp_path):
     man = prepare_synthetic(tmp_path / "s", ["normal", "sad", "sneaky"], 2, seed=4,
                             seconds=4.0)
-    assert man["source"] == "synthetic" and man["synthetic"]["seed"] == 4
-    assert [f["name"] for f in man["files"]] == [
+    assert man.source == "synthetic" and man.extra["synthetic"]["seed"] == 4
+    assert [f.name for f in man.takes] == [
         "walk_normal_001", "walk_normal_002", "walk_sad_001", "walk_sad_002",
         "walk_sneaky_001", "walk_sneaky_002"]
-    assert [f["split"] for f in man["files"]] == ["train", "test"] * 3
-    assert {f["style"] for f in man["files"]} == {"normal", "sad", "sneaky"}
-    assert man["parm_kind"] == "USER_D_A" and man["frame_rate"] == pytest.approx(30.0)
+    assert [f.split for f in man.takes] == ["train", "test"] * 3
+    assert {f.style for f in man.takes} == {"normal", "sad", "sneaky"}
+    assert man.parm_kind == "USER_D_A" and man.frame_rate == pytest.approx(30.0)
 
 
 def test_cli_synthetic_and_flags(tmp_path):
@@ -167,8 +169,8 @@ def test_cli_synthetic_and_flags(tmp_path):
                                     "--seconds", "4", "--no-accels", "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert "4 takes" in r.output and "USER_D" in r.output
-    man = json.loads((out / "manifest.json").read_text())
-    assert man["parm_kind"] == "USER_D" and man["vec_size"] == 2 * man["n_static"]
+    man = Manifest.read(out)
+    assert man.parm_kind == "USER_D" and man.vec_size == 2 * man.n_static
     assert (out / "lists" / "test.scp").read_text().splitlines() == [
         "param/walk_normal_002.htk", "param/walk_old_002.htk"]
     r = runner.invoke(prepare_cmd, ["--synthetic", "--styles", "zombie", "-o", str(out)])
@@ -190,9 +192,9 @@ def test_cli_bvh_keep_going_and_resampling(cmu_files, tmp_path):
     r = runner.invoke(prepare_cmd, args + ["--keep-going"])
     assert r.exit_code == 0, r.output
     assert "skipped" in r.output and "cmu_broken.bvh" in r.output
-    man = json.loads((out / "manifest.json").read_text())
-    assert man["groups"]["input"] == ["thorax", "lhumerus", "rhumerus"]
-    assert man["frame_rate"] == pytest.approx(30.0)
+    man = Manifest.read(out)
+    assert man.groups.input == ("thorax", "lhumerus", "rhumerus")
+    assert man.frame_rate == pytest.approx(30.0)
 
 
 def test_hts_windows_make_the_reference_cmp_files(bandai_dir, shared_htk, tmp_path):
@@ -204,9 +206,9 @@ def test_hts_windows_make_the_reference_cmp_files(bandai_dir, shared_htk, tmp_pa
     man = prepare_corpus([bandai_dir / "dataset-1_walk_active_001.bvh"]
                          + [bandai_dir / f"{n}.bvh" for n in names], tmp_path / "h",
                          PrepareConfig(joints=legs, windows=tuple(win)))
-    assert man["parm_kind"] == "USER" and man["vec_size"] == 36
-    assert man["columns"] == ref["columns"][9:]
-    assert [d["kind"] for d in man["dimensions"][::12]] == ["static", "delta", "accel"]
+    assert man.parm_kind == "USER" and man.vec_size == 36
+    assert list(man.columns) == ref["columns"][9:]
+    assert [d.kind for d in man.dimensions[::12]] == ["static", "delta", "accel"]
     for n in names:
         a = read_param(tmp_path / "h" / "param" / f"{n}.htk")
         b = read_param(shared_htk / "hts" / "cmp" / f"{n}.cmp")
@@ -236,9 +238,9 @@ def test_cli_explicit_roles_for_unknown_names(tmp_path):
         ("foot_l", "Fuss_li"), ("foot_r", "Fuss_re"))]
     r = runner.invoke(prepare_cmd, [str(tmp_path / "de.bvh"), "-o", str(tmp_path / "c")] + roles)
     assert r.exit_code == 0, r.output
-    man = json.loads((tmp_path / "c" / "manifest.json").read_text())
-    assert man["legs"]["hip_l"] == "Oberschenkel_li"
-    assert len(man["files"][0]["steps"]) >= 4
+    man = Manifest.read(tmp_path / "c")
+    assert man.legs.hip_l == "Oberschenkel_li"
+    assert len(man.takes[0].steps) >= 4
     r = runner.invoke(prepare_cmd, [str(tmp_path / "de.bvh"), "-o", str(tmp_path / "c"),
                                     "--role", "Fuss_li"])
     assert r.exit_code == 2 and "expected JOINT=ROLE" in r.output

@@ -39,7 +39,7 @@ def take(tiny_model):
 
 def make(loaded, **options):
     model_set, manifest, stats = loaded
-    return Reconstructor(model_set, manifest, train_mean=stats["mean"], **options)
+    return Reconstructor(model_set, manifest, train_mean=stats.mean, **options)
 
 
 def stream(rec, inputs):
@@ -199,8 +199,8 @@ def test_offset_calibration_removes_a_constant_input_shift(loaded, take):
     # calibration window and the state queue have passed
     n = cal.calibration.n_frames
     model_set, manifest, stats = loaded
-    mean = np.array(stats["mean"])
-    mean[manifest["mask"]["input_static"]] = take[:n].mean(axis=0)
+    mean = np.array(stats.mean)
+    mean[manifest.input_static] = take[:n].mean(axis=0)
     own = Reconstructor(model_set, manifest, train_mean=mean, calibration="offset",
                         calibration_seconds=1.0)
     c, _ = own.run(take + shift)

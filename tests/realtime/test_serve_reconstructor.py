@@ -1,7 +1,7 @@
 """The real reconstructor behind ``gaitkit serve``: streamed frames equal file replay.
 
 A small model folder is written here (two step models of three full-covariance
-states, seed 0, over the statics, deltas and accelerations of five feature
+states, seed 0, over the statics, deltas and accelerations of six feature
 columns; a manifest naming them), and a take is streamed through the server
 over loopback, through the ``gaitkit serve`` command in a subprocess, and
 through ``--stdin``.  Every output frame must equal what
@@ -20,15 +20,19 @@ import pytest
 from click.testing import CliRunner
 
 from gaitkit.cli.serve import replay as replay_command
+from gaitkit.corpus import Manifest
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.htk.mmf_write import write_mmf
+from gaitkit.mocap.bvh import read_bvh
+from gaitkit.mocap.features import make_spec
+from gaitkit.mocap.joints import JointGroups
 from gaitkit.realtime.reconstructor import Reconstructor
 from gaitkit.realtime.replay import load_take, replay_file
 from gaitkit.realtime.server import ServerConfig, StreamHub, UDPServer, model_dir_factory
 from walker_bvh import bvh_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-COLUMNS = ["Spine.rx", "Spine.ry", "Spine.rz", "Leg.rx", "Leg.rz"]
+COLUMNS = ["Spine.rx", "Spine.ry", "Spine.rz", "Leg.rx", "Leg.ry", "Leg.rz"]
 N_FRAMES = 90
 
 
@@ -69,11 +73,13 @@ def _model_set(seed=0):
 def model_dir(tmp_path_factory):
     folder = tmp_path_factory.mktemp("model")
     write_mmf(folder / "hmmdefs", _model_set())
-    manifest = {"n_static": 5, "vec_size": 15, "frame_rate": 30.0, "columns": COLUMNS,
-                "labels": ["L", "R"], "delta_window": 2, "acc_window": 2,
-                "mask": {"input_static": [0, 1, 2], "output_static": [3, 4]}}
-    (folder / "manifest.json").write_text(json.dumps(manifest))
     (folder / "walk.bvh").write_text(_bvh_text())
+    motion = read_bvh(folder / "walk.bvh")
+    spec = make_spec(motion, joints=["Spine", "Leg"])
+    assert spec.columns == COLUMNS
+    Manifest(features=spec, frame_time=motion.frame_time, parm_kind="USER_D_A",
+             groups=JointGroups(("Spine",), ("Leg",), ("Hips",)), labels=("L", "R"),
+             delta_window=2, acc_window=2).write(folder)
     return folder
 
 
@@ -187,7 +193,7 @@ def test_serve_stdin_command_equals_file_replay(model_dir):
 def test_corpus_parameter_file_with_the_manifest_sends_the_input_statics(model_dir, tmp_path):
     from gaitkit.htk.param import parse_kind, write_param
 
-    data = np.random.default_rng(30).normal(scale=0.08, size=(40, 15)).astype(np.float32)
+    data = np.random.default_rng(30).normal(scale=0.08, size=(40, 18)).astype(np.float32)
     path = tmp_path / "take.htk"
     write_param(path, data, 333333, parse_kind("USER_D_A"))
     hub = StreamHub(model_dir_factory(model_dir), ServerConfig(rate_limit=0))

@@ -296,6 +296,8 @@ def test_replay_command_refuses_a_bad_address(tmp_path):
 def test_bvh_take_with_the_corpus_manifest_spec(tmp_path):
     from gaitkit.mocap.bvh import read_bvh
     from gaitkit.mocap.features import extract_features, make_spec
+    from gaitkit.corpus import Manifest
+    from gaitkit.mocap.joints import JointGroups
     from gaitkit.realtime.replay import read_manifest_spec
 
     path = tmp_path / "walk.bvh"
@@ -304,7 +306,9 @@ def test_bvh_take_with_the_corpus_manifest_spec(tmp_path):
     # a reference branch a full turn away from frame 0's, as a corpus could have
     spec = make_spec(motion, joints=["Spine", "Leg"], root="height_velocity",
                      root_joint="Hips", reference={"Spine": [0.0, 0.0, 6.0]})
-    (tmp_path / "manifest.json").write_text(json.dumps({"features": spec.to_dict()}))
+    Manifest(features=spec, frame_time=motion.frame_time, parm_kind="USER",
+             groups=JointGroups(("Spine",), ("Leg",), ("Hips",)),
+             labels=("L", "R")).write(tmp_path)
     read = read_manifest_spec(tmp_path)
     take = load_take(path, input_names=["Leg.rz", "Spine.rz"], spec=read)
     full = extract_features(motion, spec)
@@ -315,8 +319,9 @@ def test_bvh_take_with_the_corpus_manifest_spec(tmp_path):
     with pytest.raises(ValueError, match=r"bad.json:1:\d+: not JSON"):
         read_manifest_spec(tmp_path / "bad.json")
     (tmp_path / "other.json").write_text('{"columns": []}')
-    with pytest.raises(UsageError, match="has no 'features' entry"):
+    with pytest.raises(ValueError, match=r"other.json: not a gaitkit corpus manifest: "
+                                         r"key 'format' is missing"):
         read_manifest_spec(tmp_path / "other.json")
     (tmp_path / "list.json").write_text('[1]')
-    with pytest.raises(ValueError, match="is a JSON object"):
+    with pytest.raises(ValueError, match="list.json: expected a JSON object, found a list"):
         read_manifest_spec(tmp_path / "list.json")

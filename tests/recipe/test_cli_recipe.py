@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from gaitkit.corpus import Manifest
 from gaitkit.errors import GaitkitWarning, HTKFormatError, UsageError
 from gaitkit.cli.main import cli
 from gaitkit.htk.label import read_mlf
@@ -307,8 +308,8 @@ gmr_components = 2
         assert rec.n_frames == read_bvh(out / "corpus" / "bvh" / f"{take}.bvh").n_frames
         assert json.loads((out / "reconstructed" / f"{take}.json").read_text())["timing"]
     assert (out / "models" / "hmmdefs").is_file()
-    manifest = json.loads((out / "corpus" / "manifest.json").read_text())
-    assert manifest["synthetic"]["styles"] == list(STYLES)
+    manifest = Manifest.read(out / "corpus")
+    assert manifest.extra["synthetic"]["styles"] == list(STYLES)
     try:
         import matplotlib  # noqa: F401
     except ImportError:

@@ -1,9 +1,8 @@
 """`gaitkit prepare --config`: the recipe's [corpus]/[synthetic] settings as defaults."""
-import json
-
 from click.testing import CliRunner
 
 from gaitkit.cli.main import cli
+from gaitkit.corpus import Manifest
 
 RECIPE = """
 [corpus]
@@ -22,10 +21,10 @@ def test_recipe_settings_are_the_defaults(tmp_path):
     result = CliRunner().invoke(cli, ["prepare", "--synthetic", "--config", str(recipe),
                                       "-o", str(out)])
     assert result.exit_code == 0, result.output
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["joints"] == ["Spine", "LeftArm", "RightArm", "LeftUpLeg", "LeftLeg",
-                                  "RightUpLeg", "RightLeg"]
-    assert len(manifest["files"]) == 4
+    manifest = Manifest.read(out)
+    assert manifest.joints == ("Spine", "LeftArm", "RightArm", "LeftUpLeg", "LeftLeg",
+                               "RightUpLeg", "RightLeg")
+    assert len(manifest.takes) == 4
 
 
 def test_command_line_wins_over_the_recipe(tmp_path):
@@ -35,7 +34,7 @@ def test_command_line_wins_over_the_recipe(tmp_path):
     result = CliRunner().invoke(cli, ["prepare", "--synthetic", "--config", str(recipe),
                                       "--takes", "1", "--styles", "normal", "-o", str(out)])
     assert result.exit_code == 0, result.output
-    assert len(json.loads((out / "manifest.json").read_text())["files"]) == 1
+    assert len(Manifest.read(out).takes) == 1
 
 
 def test_bad_recipe_is_a_usage_error(tmp_path):

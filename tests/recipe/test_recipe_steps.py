@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from gaitkit.corpus import ModelDir
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.htk.label import read_lab, read_mlf
 from gaitkit.htk.mmf import read_mmf
@@ -37,16 +38,17 @@ def test_train_writes_the_model_folder(tiny):
     m = tiny.models
     model_set = read_mmf([m / "hmmdefs"])
     assert sorted(model_set.names) == ["L", "R"]
-    assert model_set.options.vec_size == tiny.manifest["vec_size"]
+    assert model_set.options.vec_size == tiny.manifest.vec_size
     assert model_set.options.cov_kind == "FULLC"
     assert all(len(model_set[n].states) == 5 for n in ("L", "R"))
     assert (m / "models.list").read_text().split() == ["L", "R"]
-    assert json.loads((m / "manifest.json").read_text()) == tiny.manifest
-    stats = json.loads((m / "train_stats.json").read_text())
+    folder = ModelDir(m)
+    assert folder.manifest() == tiny.manifest
+    stats = folder.train_stats()
     n_train = sum(read_param(tiny.param(n)).header.n_samples for n in tiny.takes("train"))
-    assert stats["frames"] == n_train
-    assert len(stats["mean"]) == len(stats["std"]) == tiny.manifest["vec_size"]
-    assert all(s >= 0 for s in stats["std"])
+    assert stats.frames == n_train
+    assert stats.mean.size == stats.std.size == tiny.manifest.vec_size
+    assert np.all(stats.std >= 0)
     # the final model set is the last HERest iteration's
     assert (m / "hmmdefs").read_bytes() == (m / "hmm1" / "hmmdefs").read_bytes()
     recipe = json.loads((m / "recipe.json").read_text())
@@ -118,12 +120,12 @@ def test_decode_corpus_figures_and_mlf(tiny, tmp_path, strategy, lag):
     assert len(mlf.entries) == len(tiny.takes("test"))
     for take in result["takes"]:
         assert 0.0 <= take["frame_agreement"] <= 1.0
-        f = next(f for f in tiny.manifest["files"] if f["name"] == take["name"])
-        labels = mlf.lookup(f["param"], label_ext="rec").labels
+        f = tiny.manifest.take(take["name"])
+        labels = mlf.lookup(f.param, label_ext="rec").labels
         assert len(labels) == take["steps_rec"] > 0
         assert {lab.name for lab in labels} <= {"L", "R"}
         # contiguous from 0 to the end of the take
-        samp = tiny.manifest["samp_period"]
+        samp = tiny.manifest.samp_period
         assert labels[0].start == 0
         assert labels[-1].end == take["frames"] * samp
         assert all(a.end == b.start for a, b in zip(labels, labels[1:]))
@@ -161,12 +163,12 @@ def test_synthesise_batch_and_reactive(tiny, tmp_path):
     assert batch["frames"] == sum(sum(d[2]) for d in batch["durations"])
     for result in (batch, reactive):
         param = read_param(result["param"])
-        assert param.data.shape == (result["frames"], tiny.manifest["n_static"])
+        assert param.data.shape == (result["frames"], tiny.manifest.n_static)
         assert np.all(np.isfinite(param.data))
         motion = read_bvh(result["bvh"])
         assert motion.n_frames == result["frames"]
         assert motion.skeleton.names == walker_skeleton().names
-        assert motion.frame_time == pytest.approx(tiny.manifest["frame_time"], rel=1e-6)
+        assert motion.frame_time == pytest.approx(tiny.manifest.frame_time, rel=1e-6)
 
 
 @pytest.mark.parametrize("covariance", ["diag", "full"])
@@ -183,7 +185,7 @@ def test_reactive_with_all_past_and_future_equals_batch(tiny, tmp_path, covarian
 
 def test_synthesise_from_a_state_alignment_keeps_its_durations(tiny, tmp_path):
     from gaitkit.htk.label import AuxLabel, Label
-    samp = tiny.manifest["samp_period"]
+    samp = tiny.manifest.samp_period
     durations = [2, 5, 1, 3, 4]
     labels, t = [], 0
     for k, d in zip(range(2, 7), durations):
@@ -241,7 +243,7 @@ def test_reconstruct_file_keeps_the_take_and_changes_only_the_output_joints(tiny
     assert saved["delay_frames"] == 0 and saved["options"]["past"] == 20
     labels = read_lab(lab_path).labels
     assert labels[0].start == 0
-    assert labels[-1].end == a.n_frames * tiny.manifest["samp_period"]
+    assert labels[-1].end == a.n_frames * tiny.manifest.samp_period
     assert {lab.name for lab in labels} <= {"L", "R"}
 
 
@@ -308,10 +310,11 @@ def test_evaluate_without_test_takes(tiny, tmp_path):
     shutil.copytree(tiny.corpus, corpus)
     models = tmp_path / "models"
     shutil.copytree(tiny.models, models)
-    manifest = json.loads((models / "manifest.json").read_text())
+    # the corpus' own split counts, not the one the models were trained with
+    manifest = json.loads((corpus / "manifest.json").read_text())
     for f in manifest["files"]:
         f["split"] = "train"
-    (models / "manifest.json").write_text(json.dumps(manifest))
+    (corpus / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(UsageError, match=r"the corpus has no test takes to evaluate"):
         evaluate(corpus, models, conditions=QUICK_CONDITIONS[:1], baselines=False)
 

@@ -9,13 +9,13 @@ says it is complete) and must be treated as read-only by the tests.
 """
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gaitkit.corpus import Manifest
 from gaitkit.errors import GaitkitWarning
 
 STYLES = ("normal", "proud", "tired")
@@ -35,33 +35,32 @@ class TinyRecipe:
     root: Path
     corpus: Path
     models: Path
-    manifest: dict
+    manifest: Manifest
 
     def param(self, name: str) -> Path:
         """The parameter file of take `name`."""
-        f = next(f for f in self.manifest["files"] if f["name"] == name)
-        return self.corpus / f["param"]
+        return self.corpus / self.manifest.take(name).param
 
     def bvh(self, name: str) -> Path:
         """The BVH of take `name` (as prepared)."""
         return self.corpus / "bvh" / f"{name}.bvh"
 
     def takes(self, split: str) -> list:
-        return [f["name"] for f in self.manifest["files"] if f["split"] == split]
+        return [f.name for f in self.manifest.takes_of(split)]
 
     def statics(self, name: str) -> np.ndarray:
         """The static features of take `name`, shape (T, n_static), float64."""
         from gaitkit.htk.param import read_param
         data = read_param(self.param(name)).data.astype(np.float64)
-        return data[:, :int(self.manifest["n_static"])]
+        return data[:, :self.manifest.n_static]
 
     def inputs(self, name: str) -> np.ndarray:
         """The reconstructor's input (the observed statics) of take `name`, (T, n_in)."""
-        return self.statics(name)[:, self.manifest["mask"]["input_static"]]
+        return self.statics(name)[:, self.manifest.input_static]
 
 
 def prepare_tiny(corpus_dir, *, seconds=SECONDS) -> dict:
-    """Prepare the tiny corpus in `corpus_dir`; returns its manifest."""
+    """Prepare the tiny corpus in `corpus_dir`; returns its Manifest."""
     from gaitkit.recipe.prepare import PrepareConfig, prepare_synthetic
 
     config = PrepareConfig(test_pattern="*_002", save_bvh=True, joints=JOINTS,
@@ -91,9 +90,7 @@ def build_tiny(root) -> TinyRecipe:
             prepare_tiny(corpus)
             train_models(corpus, models, train_config())
         done.write_text("ok\n", encoding="utf-8")
-    with open(corpus / "manifest.json", encoding="utf-8") as f:
-        manifest = json.load(f)
-    return TinyRecipe(root, corpus, models, manifest)
+    return TinyRecipe(root, corpus, models, Manifest.read(corpus))
 
 
 def tiny_recipe_fixture(tmp_path_factory) -> TinyRecipe:
