@@ -217,8 +217,8 @@ def part_b(covs, repeat):
                 if kind not in corpora:
                     corpora[kind] = make_corpus(tmp, kind)
                 corpus, manifest, takes = corpora[kind]
-                n = manifest["vec_size"]
-                mask = np.asarray(manifest["mask"]["input"], dtype=np.intp)
+                n = manifest.vec_size
+                mask = manifest.input
                 d = corpus / cov
                 for sub in ("hcompv", "hinit", "hrest", "hmm0", "hmm1", "hmm2", "hmm3"):
                     (d / sub).mkdir(parents=True, exist_ok=True)
@@ -232,7 +232,7 @@ def part_b(covs, repeat):
                           f"{str(exc).strip().splitlines()[-1]}")
                     continue
                 print(f"\n(b) trained {cov} {kind} models in {time.perf_counter() - t0:.1f} s")
-                groups = manifest["groups"]["input"]
+                groups = manifest.groups.input
                 try:
                     ms = read_mmf(mmf, hmm_list=["L", "R"])
                     evaluate(ms, takes, mask, repeat=repeat,

@@ -61,6 +61,7 @@ def main(argv=None) -> int:
                     help="frames streamed for the memory check")
     ap.add_argument("--json", help="write the table as JSON")
     args = ap.parse_args(argv)
+    from gaitkit.corpus import Manifest
     from gaitkit.realtime.reconstructor import Reconstructor
     from gaitkit.recipe.reconstruct import replay_features
 
@@ -72,8 +73,7 @@ def main(argv=None) -> int:
         else:
             print("making a synthetic corpus and models ...", file=sys.stderr)
             corpus, models = _make_models(tmp)
-        with open(os.path.join(models, "manifest.json"), encoding="utf-8") as f:
-            manifest = json.load(f)
+        manifest = Manifest.of_corpus(corpus)
         rows = []
         print(f"{'configuration':38s} {'median us':>10s} {'p99 us':>8s} {'stream fps':>11s} "
               f"{'replay fps':>11s} {'x realtime':>10s}")

@@ -157,6 +157,7 @@ def main(argv=None) -> int:
         _serve_child(args)
         return 0
 
+    from gaitkit.corpus import ModelDir
     from gaitkit.realtime.replay import Take, load_take, query_status, replay_streams
 
     _, label = _factory(args.model_dir, args.fake_dims, args.work)
@@ -180,8 +181,7 @@ def main(argv=None) -> int:
             columns = None
             if not args.take.lower().endswith(".bvh") and args.model_dir:
                 # a corpus parameter file: send its input statics
-                with open(os.path.join(args.model_dir, "manifest.json"), encoding="utf-8") as fh:
-                    columns = ",".join(map(str, json.load(fh)["mask"]["input_static"]))
+                columns = ",".join(map(str, ModelDir(args.model_dir).manifest().input_static))
             frames = load_take(args.take, input_names=str(status.get("input_names", "")).split(),
                                frame_rate=status.get("frame_rate"), columns=columns).frames
         else:

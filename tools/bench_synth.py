@@ -151,12 +151,12 @@ def bench_reconstructor(model_dir, frames, rng, engines=("window",), covariances
     from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
 
     model_set, manifest, stats = load_model_dir(model_dir)
-    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
-    mean = np.asarray(stats["mean"])[in_static] if "mean" in stats else np.zeros(in_static.size)
-    std = np.asarray(stats["std"])[in_static] if "std" in stats else np.ones(in_static.size)
+    in_static = manifest.input_static
+    mean = stats.mean[in_static] if stats is not None else np.zeros(in_static.size)
+    std = stats.std[in_static] if stats is not None else np.ones(in_static.size)
     xs = mean + 0.3 * std * rng.normal(size=(frames, in_static.size))
     print(f"whole reconstructor, {model_dir}: {in_static.size} inputs, "
-          f"{len(manifest['mask']['output_static'])} output statics, {frames} frames", flush=True)
+          f"{manifest.output_static.size} output statics, {frames} frames", flush=True)
     clock = time.perf_counter_ns
     for engine in engines:
         for cov in covariances:

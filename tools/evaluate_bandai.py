@@ -54,6 +54,7 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from gaitkit.corpus import Manifest
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.mocap import features as F
@@ -102,8 +103,7 @@ def prepare(data, corpus_dir, config, test_pattern):
     key = config_digest(config["corpus"], test_pattern, sorted(os.listdir(data)))
     stamp = os.path.join(corpus_dir, ".recipe-key")
     if os.path.isfile(stamp) and open(stamp, encoding="utf-8").read() == key:
-        with open(os.path.join(corpus_dir, "manifest.json"), encoding="utf-8") as f:
-            return json.load(f), "skipped"
+        return Manifest.of_corpus(corpus_dir), "skipped"
     t0 = time.perf_counter()
     manifest = prepare_corpus([data], corpus_dir, prepare_config(config,
                                                                   test_pattern=test_pattern))
@@ -133,15 +133,14 @@ def run_evaluation(corpus_dir, model_dir, config, conditions, warnings_seen):
 
 
 def corpus_note(manifest) -> dict:
-    train = [f["name"] for f in manifest["files"] if f["split"] == "train"]
-    test = [f["name"] for f in manifest["files"] if f["split"] == "test"]
-    return {"n_static": manifest["n_static"], "vec_size": manifest["vec_size"],
-            "joints": manifest["joints"], "input_joints": [j for j in manifest["joints"]
-                                                           if j in manifest["groups"]["input"]],
-            "output_joints": [j for j in manifest["joints"] if j in manifest["groups"]["output"]],
+    train, test = manifest.takes_of("train"), manifest.takes_of("test")
+    joints = list(manifest.joints)
+    return {"n_static": manifest.n_static, "vec_size": manifest.vec_size,
+            "joints": joints, "input_joints": [j for j in joints if j in manifest.groups.input],
+            "output_joints": [j for j in joints if j in manifest.groups.output],
             "train_takes": len(train), "test_takes": len(test),
-            "train_frames": sum(f["frames"] for f in manifest["files"] if f["split"] == "train"),
-            "excluded": manifest["excluded"]}
+            "train_frames": sum(f.frames for f in train),
+            "excluded": [e.to_dict() for e in manifest.excluded]}
 
 
 def write_json(path, obj):
@@ -320,19 +319,20 @@ def experiment_calibration(args, config):
     prepare(args.data, corpus, config, config["corpus"]["test_pattern"])
     train(corpus, models, config, seen)
     model_set, manifest, stats = load_model_dir(models)
+    manifest.check_compatible(Manifest.of_corpus(corpus), model=models, corpus=corpus)
     train_takes = E.load_takes(corpus, manifest, "train")
     test_takes = E.load_takes(corpus, manifest, "test")
     scorer = E.TakeScorer(manifest, train_takes)
-    spec = F.FeatureSpec.from_dict(manifest["features"])
-    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
+    spec = manifest.features
+    in_static = manifest.input_static
     joints = [s.strip() for s in args.shift_joints.split(",") if s.strip()]
     ref = np.concatenate([s for _, _, s in train_takes])
     shifted, axes = [], {}
     for name, style, s in test_takes:
-        s2, axes = shift_rotations(s, manifest["columns"], spec, joints, args.shift_deg, ref)
+        s2, axes = shift_rotations(s, list(manifest.columns), spec, joints, args.shift_deg, ref)
         shifted.append((name, style, s2))
     moved = np.concatenate([s2 - s for (_, _, s), (_, _, s2) in zip(test_takes, shifted)])
-    cols = [manifest["columns"].index(f"{j}.{a}") for j in joints for a in ("rx", "ry", "rz")]
+    cols = [manifest.columns.index(f"{j}.{a}") for j in joints for a in ("rx", "ry", "rz")]
     log(f"  shift {args.shift_deg} deg on {', '.join(joints)}; mean exp-map change "
         f"{np.round(moved[:, cols].mean(0), 3).tolist()} rad")
     base = base_options(config)
@@ -345,7 +345,8 @@ def experiment_calibration(args, config):
             ("calibration adaptive, shifted input", shifted, "adaptive"))
     for label, takes, mode in plan:
         log(f"  row: {label}")
-        rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"),
+        rec = Reconstructor(model_set, manifest,
+                            train_mean=stats.mean if stats is not None else None,
                             **dict(base, calibration=mode, calibration_seconds=seconds))
         rows.append(E.reconstructor_row(label, rec, takes, scorer))
     # the ridge baseline (current frame) on both inputs, for scale
