@@ -68,7 +68,9 @@ class Fields:
         return f"{self.prefix}.{key}" if self.prefix else str(key)
 
     def error(self, key, message) -> HTKFormatError:
-        return HTKFormatError(f"key '{self.key(key)}': {message}", self.path)
+        """The error for `key`: ``key 'a.b' is missing``, ``key 'a.b': expected ...``."""
+        sep = " " if message.startswith(("is ", "does ")) else ": "
+        return HTKFormatError(f"key '{self.key(key)}'{sep}{message}", self.path)
 
     def raw(self, key, default=_REQUIRED):
         if key not in self.data:

@@ -617,10 +617,14 @@ class Manifest:
     def _check_derived(self, r: Fields) -> None:
         """The stored derived keys must equal what the other keys give."""
         mine = self.to_dict()
+        def short(v):
+            text = json.dumps(v)
+            return text if len(text) <= 60 else text[:56] + " ..."
+
         for key in ("samp_period", "n_static", "vec_size", "joints", "columns"):
             if key in r.data and r.data[key] != mine[key]:
-                raise r.error(key, f"is {json.dumps(r.data[key])[:60]}, but the feature spec "
-                                   f"and parm_kind give {json.dumps(mine[key])[:60]}")
+                raise r.error(key, f"is {short(r.data[key])}, but the feature spec and "
+                                   f"parm_kind give {short(mine[key])}")
         if "frame_rate" in r.data:
             rate = r.number("frame_rate")
             if abs(rate - self.frame_rate) > 1e-9 * self.frame_rate:
