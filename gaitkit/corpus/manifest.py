@@ -482,6 +482,22 @@ class Manifest:
                 return t
         raise UsageError(f"no take {name!r} in the corpus")
 
+    def param_path(self, corpus_dir, take: CorpusTake) -> str:
+        """The parameter file of `take` in the corpus folder `corpus_dir`.
+
+        Raises
+        ------
+        UsageError
+            The file is missing: the corpus folder is incomplete, or is not
+            the folder of this manifest.
+        """
+        path = os.path.join(os.fspath(corpus_dir), *take.param.split("/"))
+        if not os.path.isfile(path):
+            raise UsageError(f"{os.fspath(corpus_dir)}: the parameter file {take.param} of take "
+                             f"{take.name} is missing: the corpus folder is incomplete "
+                             f"({_REPREPARE})")
+        return path
+
     # -- JSON --------------------------------------------------------------
     def to_dict(self) -> dict:
         """The JSON object of ``manifest.json`` (keys in the order of the module doc)."""

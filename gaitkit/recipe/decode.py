@@ -166,7 +166,7 @@ def decode_corpus(model_dir, corpus_dir, *, split="test", strategy="viterbi", la
     entries, takes, times = {}, [], []
     agree_total = frames_total = 0
     for f in files:
-        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
+        data = read_param(corpus.param_path(corpus_dir, f)).data.astype(np.float64)
         t_ref = time.perf_counter()
         ref_path = viterbi_decode(net, data)
         t_ref = (time.perf_counter() - t_ref) / data.shape[0]

@@ -90,7 +90,7 @@ def load_takes(corpus_dir, manifest: Manifest, split):
     (whose manifest is `manifest`): list of (name, style, statics)."""
     out = []
     for f in manifest.takes_of(split):
-        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
+        data = read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
         out.append((f.name, take_style(f.name, f.style), data[:, :manifest.n_static]))
     return out
 

@@ -257,7 +257,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     stages = _Stages(folder, force)
     j = folder.join
     scp = folder.train_scp
-    params = [os.path.abspath(os.path.join(corpus_dir, f.param)) for f in train]
+    params = [os.path.abspath(manifest.param_path(corpus_dir, f)) for f in train]
     new_scp = "".join(p + "\n" for p in params)
     old = read_text_or_none(scp)
     if old != new_scp:

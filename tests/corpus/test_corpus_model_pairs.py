@@ -139,3 +139,13 @@ def test_a_model_folder_whose_manifest_is_another_corpus_is_refused(tiny, defaul
 def test_synthesise_names_the_known_models(tiny, tmp_path):
     gaitkit_error(run("synthesise", tiny.models, "--steps", "LRXR", "-o", tmp_path / "w"),
                   "no model 'X' in", "(its models: L, R)")
+
+
+def test_an_incomplete_corpus_names_the_take(tiny, tmp_path):
+    corpus = tmp_path / "corpus"
+    shutil.copytree(tiny.corpus, corpus)
+    (corpus / "param" / "walk_proud_002.htk").unlink()
+    message = (f"{corpus}: the parameter file param/walk_proud_002.htk of take walk_proud_002 "
+               f"is missing: the corpus folder is incomplete")
+    gaitkit_error(run("evaluate", corpus, tiny.models, "--quick"), message)
+    gaitkit_error(run("decode", tiny.models, corpus), message)
