@@ -72,17 +72,18 @@ def _htk_offline(model_dir: ModelDir, corpus_dir, corpus: Manifest, files, work)
     os.makedirs(work, exist_ok=True)
     lists = corpus.lists
     wdnet = os.path.join(work, "wdnet")
-    backend.run("hparse", ["-A", "-D", "-T", "1", os.path.join(corpus_dir, lists["grammar"]),
-                           wdnet], os.path.join(work, "hparse.log"))
+    backend.run_command("hparse", ["-A", "-D", "-T", "1",
+                                   os.path.join(corpus_dir, lists["grammar"]), wdnet],
+                        os.path.join(work, "hparse.log"))
     scp = os.path.join(work, "decode.scp")
     with atomic_write(scp, "w") as fh:
         fh.write("".join(os.path.abspath(os.path.join(corpus_dir, f.param)) + "\n"
                          for f in files))
     out = os.path.join(work, "states.mlf")
-    backend.run("hvite", ["-A", "-D", "-T", "1", "-f", "-H", model_dir.hmmdefs,
-                          "-S", scp, "-i", out, "-w", wdnet,
-                          os.path.join(corpus_dir, lists["dict"]), model_dir.models_list],
-                os.path.join(work, "hvite.log"))
+    backend.run_command("hvite", ["-A", "-D", "-T", "1", "-f", "-H", model_dir.hmmdefs,
+                                  "-S", scp, "-i", out, "-w", wdnet,
+                                  os.path.join(corpus_dir, lists["dict"]), model_dir.models_list],
+                        os.path.join(work, "hvite.log"))
     mlf = read_mlf(out)
     samp = corpus.samp_period
     result = {}

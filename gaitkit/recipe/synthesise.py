@@ -75,11 +75,11 @@ def _htk_hmgens(model_dir: ModelDir, segments, n_static, windows, samp, name, wo
             frame += dur
     mlf = os.path.join(work, "states.mlf")
     write_mlf(mlf, {f"*/{name}.rec": Transcription.from_labels(labels)})
-    backend.run("hmgens", ["-A", "-D", "-T", "1", "-C", cfg, "-B", "-s", "-c", "0",
-                           "-f", str(samp), "-H", model_dir.hmmdefs,
-                           "-I", mlf, "-X", "rec", "-M", os.path.join(work, "gen"),
-                           model_dir.models_list, os.path.join(work, name)],
-                os.path.join(work, "hmgens.log"))
+    backend.run_command("hmgens", ["-A", "-D", "-T", "1", "-C", cfg, "-B", "-s", "-c", "0",
+                                   "-f", str(samp), "-H", model_dir.hmmdefs,
+                                   "-I", mlf, "-X", "rec", "-M", os.path.join(work, "gen"),
+                                   model_dir.models_list, os.path.join(work, name)],
+                        os.path.join(work, "hmgens.log"))
     raw = np.fromfile(os.path.join(work, "gen", name + ".par"), dtype=">f4")
     if raw.size != frame * n_static:
         raise UsageError(f"HMGenS wrote {raw.size} values, expected {frame} x {n_static}")
