@@ -5,11 +5,13 @@ tools run from inside it as in the reference corpus)::
 
     manifest.json          every dimension named, masks, frame rate, skeleton,
                            per-take crops and steps, excluded/failed takes
+                           (:class:`gaitkit.corpus.Manifest`)
     param/<take>.htk       USER parameter files (USER_D_A by default)
     labels/lab/<take>.lab  step labels, one file per take
     labels/steps.mlf       all takes ("*/<take>.lab" entries)
     labels/test_ref.mlf    the test takes only
     lists/train.scp, test.scp, all.scp, models.list, dict, grammar
+                           (the last three by the writers of gaitkit.htk)
     config/train.cfg       HTK config for training (APPLYVFLOOR = T)
 
 Per take: read (and resample when a frame rate is asked), find the steps
