@@ -482,6 +482,20 @@ class Manifest:
                 return t
         raise UsageError(f"no take {name!r} in the corpus")
 
+    def list_path(self, corpus_dir, key: str) -> str:
+        """The path of one of the corpus' HTK lists in the folder `corpus_dir`.
+
+        Parameters
+        ----------
+        corpus_dir : str or os.PathLike
+        key : str
+            A key of :data:`CORPUS_LISTS` (``"train"``, ``"mlf"``, ``"grammar"``,
+            ``"dict"``, ``"config"`` ...).
+        """
+        if key not in self.lists:
+            raise UsageError(f"the corpus has no list {key!r} (lists: {', '.join(self.lists)})")
+        return os.path.join(os.fspath(corpus_dir), *self.lists[key].split("/"))
+
     def param_path(self, corpus_dir, take: CorpusTake) -> str:
         """The parameter file of `take` in the corpus folder `corpus_dir`.
 

@@ -61,8 +61,8 @@ def corpus_network(kind, model_set, corpus: Manifest, corpus_dir):
     ``lists/dict``)."""
     grammar = dictionary = None
     if kind == "grammar":
-        grammar = read_grammar(os.path.join(corpus_dir, corpus.lists["grammar"]))
-        dictionary = read_dict(os.path.join(corpus_dir, corpus.lists["dict"]))
+        grammar = read_grammar(corpus.list_path(corpus_dir, "grammar"))
+        dictionary = read_dict(corpus.list_path(corpus_dir, "dict"))
     return named(kind, model_set, list(corpus.labels), grammar=grammar, dictionary=dictionary)
 
 
@@ -70,10 +70,9 @@ def _htk_offline(model_dir: ModelDir, corpus_dir, corpus: Manifest, files, work)
     """HParse + HVite -f on the corpus grammar; per take (models, states) per frame."""
     backend = Backend("htk", tools=("hparse", "hvite"))
     os.makedirs(work, exist_ok=True)
-    lists = corpus.lists
     wdnet = os.path.join(work, "wdnet")
     backend.run_command("hparse", ["-A", "-D", "-T", "1",
-                                   os.path.join(corpus_dir, lists["grammar"]), wdnet],
+                                   corpus.list_path(corpus_dir, "grammar"), wdnet],
                         os.path.join(work, "hparse.log"))
     scp = os.path.join(work, "decode.scp")
     with atomic_write(scp, "w") as fh:
@@ -82,7 +81,7 @@ def _htk_offline(model_dir: ModelDir, corpus_dir, corpus: Manifest, files, work)
     out = os.path.join(work, "states.mlf")
     backend.run_command("hvite", ["-A", "-D", "-T", "1", "-f", "-H", model_dir.hmmdefs,
                                   "-S", scp, "-i", out, "-w", wdnet,
-                                  os.path.join(corpus_dir, lists["dict"]), model_dir.models_list],
+                                  corpus.list_path(corpus_dir, "dict"), model_dir.models_list],
                         os.path.join(work, "hvite.log"))
     mlf = read_mlf(out)
     samp = corpus.samp_period

@@ -349,8 +349,7 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         source=source, excluded=excluded, failed=failed, lists=CORPUS_LISTS, extra=extra)
 
     # labels, lists, config
-    lists = manifest.lists
-    path = lambda key: os.path.join(out_dir, *lists[key].split("/"))     # noqa: E731
+    path = lambda key: manifest.list_path(out_dir, key)                   # noqa: E731
     entries = {f"*/{f.name}.lab": transcriptions[f.name] for f in files}
     htk_label.write_mlf(path("mlf"), entries)
     test = manifest.takes_of("test")

@@ -304,8 +304,8 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     if old != new_scp:
         with atomic_write(scp, "w") as f:
             f.write(new_scp)
-    cfg = os.path.join(corpus_dir, manifest.lists["config"])
-    mlf = os.path.join(corpus_dir, manifest.lists["mlf"])
+    cfg = manifest.list_path(corpus_dir, "config")
+    mlf = manifest.list_path(corpus_dir, "mlf")
     models_list = folder.models_list
     write_hmm_list(models_list, labels)
     empty_hed = folder.empty_hed

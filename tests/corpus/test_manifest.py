@@ -346,3 +346,17 @@ def test_write_read_is_the_identity(m):
     assert all(np.array_equal(a, b) for a, b in zip(back.windows(), m.windows()))
     np.testing.assert_array_equal(back.features.reference, m.features.reference)
     assert back.takes == m.takes
+
+
+def test_paths_in_the_corpus_folder(tmp_path):
+    m = _manifest()
+    assert m.list_path(tmp_path, "grammar") == os.path.join(str(tmp_path), "lists", "grammar")
+    with pytest.raises(UsageError, match=r"the corpus has no list 'wdnet' \(lists: train, "):
+        m.list_path(tmp_path, "wdnet")
+    (tmp_path / "param").mkdir()
+    (tmp_path / "param" / "walk_001.htk").write_bytes(b"")
+    assert m.param_path(tmp_path, m.takes[0]) == os.path.join(str(tmp_path), "param",
+                                                              "walk_001.htk")
+    with pytest.raises(UsageError, match=r"the parameter file param/walk_002\.htk of take "
+                                         r"walk_002 is missing: the corpus folder is incomplete"):
+        m.param_path(tmp_path, m.takes[1])
