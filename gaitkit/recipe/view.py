@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.htk.label import LabelNotFoundError, read_lab, read_mlf
@@ -173,7 +174,8 @@ def track_from_frames(labels, states, frame_time) -> LabelTrack:
 
 
 def track_from_steps(steps, frame_time) -> LabelTrack:
-    """Segments from a manifest's ``steps`` entry: (start, end, name) in frames."""
+    """Segments from a take's steps (:attr:`gaitkit.corpus.CorpusTake.steps`):
+    (start, end, name) in frames."""
     rows = sorted((int(s), int(e), str(nm)) for s, e, nm in steps or ())
     return LabelTrack(np.array([r[0] * frame_time for r in rows], dtype=np.float64),
                       np.array([r[1] * frame_time for r in rows], dtype=np.float64),
@@ -1244,18 +1246,20 @@ def write_test_views(out_dir, corpus_dir, model_dir, n_takes, *, options=None,
     options = dict(options or {})
     rec = Reconstructor.from_model_dir(model_dir, **options)
     plain = Reconstructor.from_model_dir(model_dir, **dict(options, mapping=False))
-    manifest = rec.manifest
-    spec = F.FeatureSpec.from_dict(manifest["features"])
-    frame_time = float(manifest["frame_time"])
+    # the corpus' own test takes, once it is known to be one the models fit
+    manifest = Manifest.of_corpus(corpus_dir)
+    rec.manifest.check_compatible(manifest, model=os.fspath(model_dir),
+                                  corpus=os.fspath(corpus_dir))
+    spec = manifest.features
+    frame_time = manifest.frame_time
     tests = load_takes(os.fspath(corpus_dir), manifest, "test")[:max(int(n_takes), 0)]
-    entries = {f["name"]: f for f in manifest["files"]}
     paths = []
     for name, _, statics in tests:
-        entry = entries.get(name, {})
-        origin = entry.get("origin")
+        entry = manifest.take(name)
+        origin = entry.origin
         takes = [ViewTake(Motion.from_pose(spec.skeleton, F.features_to_pose(
             statics, spec, frame_time=frame_time, origin=origin), frame_time, name),
-            "true", track_from_steps(entry.get("steps"), frame_time), name)]
+            "true", track_from_steps(entry.steps, frame_time), name)]
         for label, r in (("reconstructed", rec), ("no mapping", plain)):
             result = replay_features(r, statics[:, r.in_static])
             full = statics.copy()
