@@ -18,6 +18,8 @@ from gaitkit.cli.main import cli
 from gaitkit.corpus import IncompatibleCorpusError, Manifest, ModelDir
 from gaitkit.errors import GaitkitWarning, HTKFormatError, UsageError
 from gaitkit.recipe.evaluate import QUICK_CONDITIONS, evaluate
+from gaitkit.recipe.plots import demo_plots
+from gaitkit.recipe.view import write_test_views
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipe"))
 from tiny_recipe import (INPUT_JOINTS, JOINTS, OUTPUT_JOINTS, SECONDS, STYLES,  # noqa: E402
@@ -149,3 +151,12 @@ def test_an_incomplete_corpus_names_the_take(tiny, tmp_path):
                f"is missing: the corpus folder is incomplete")
     gaitkit_error(run("evaluate", corpus, tiny.models, "--quick"), message)
     gaitkit_error(run("decode", tiny.models, corpus), message)
+
+
+def test_the_views_and_plots_check_the_pair_too(tiny, default_corpus, tmp_path):
+    with pytest.raises(IncompatibleCorpusError, match=r"this model .* was trained on a corpus "
+                                                      r"with 72 dimensions"):
+        write_test_views(tmp_path / "v", default_corpus, tiny.models, 1)
+    with pytest.raises(IncompatibleCorpusError, match=r"this model .* was trained on a corpus "
+                                                      r"with 72 dimensions"):
+        demo_plots(tmp_path / "p", default_corpus, tiny.models)
