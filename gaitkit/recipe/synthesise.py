@@ -40,6 +40,10 @@ MODES = ("batch", "reactive")
 def _segments(labels, model_set, samp_period):
     if any(lab.name.endswith("]") for lab in labels):
         return durations_from_alignment(labels, model_set, samp_period)
+    unknown = sorted({lab.name for lab in labels if lab.name not in model_set})
+    if unknown:
+        raise UsageError(f"no model named {', '.join(unknown)}; the model set has "
+                         f"{', '.join(sorted(model_set.hmms))}")
     return durations_from_transitions(labels, model_set)
 
 
@@ -134,10 +138,6 @@ def synthesise_labels(model_dir, labels, out_base, *, mode="batch", past=20, cur
     labels = [lab if isinstance(lab, Label) else Label(None, None, str(lab)) for lab in labels]
     if not labels:
         raise UsageError("no labels to synthesise")
-    unknown = sorted({lab.name.partition("[")[0] for lab in labels} - set(model_set.names))
-    if unknown:
-        raise UsageError(f"no model {unknown[0]!r} in {folder.path} (its models: "
-                         f"{', '.join(model_set.names)})")
     samp = manifest.samp_period
     segments = _segments(labels, model_set, samp)
     n_static = manifest.n_static

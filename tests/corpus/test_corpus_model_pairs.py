@@ -140,7 +140,7 @@ def test_a_model_folder_whose_manifest_is_another_corpus_is_refused(tiny, defaul
 
 def test_synthesise_names_the_known_models(tiny, tmp_path):
     gaitkit_error(run("synthesise", tiny.models, "--steps", "LRXR", "-o", tmp_path / "w"),
-                  "no model 'X' in", "(its models: L, R)")
+                  "no model named X; the model set has L, R")
 
 
 def test_an_incomplete_corpus_names_the_take(tiny, tmp_path):
