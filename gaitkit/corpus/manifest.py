@@ -191,6 +191,13 @@ class CorpusTake:
             object.__setattr__(self, "origin", tuple(float(v) for v in self.origin))
         object.__setattr__(self, "extra", _frozen_mapping(self.extra))
 
+    def __reduce__(self):
+        # the extras are a read-only mapping proxy, which pickle cannot hold
+        values = [getattr(self, f) for f in ("name", "param", "split", "frames", "steps",
+                                             "crop_start", "crop_end", "bvh", "source_fps",
+                                             "bvh_frames", "threshold", "origin", "style")]
+        return (CorpusTake, (*values, dict(self.extra)))
+
     _ORDER = ("name", "bvh", "source_fps", "bvh_frames", "crop_start", "crop_end", "frames",
               "threshold", "steps", "split", "param", "origin", "style")
 
@@ -557,6 +564,11 @@ class Manifest:
         return self.to_dict() == other.to_dict()
 
     __hash__ = None
+
+    def __reduce__(self):
+        # through the JSON form (exact: the write/read round trip is the identity),
+        # as the mapping proxies of the extras cannot be pickled
+        return (Manifest.from_dict, (self.to_dict(), self.path))
 
     @classmethod
     def from_dict(cls, data, path=None) -> "Manifest":

@@ -2,6 +2,7 @@
 the compatibility check, and the write/read round trip."""
 import json
 import os
+import pickle
 import shutil
 import string
 import tempfile
@@ -360,3 +361,12 @@ def test_paths_in_the_corpus_folder(tmp_path):
     with pytest.raises(UsageError, match=r"the parameter file param/walk_002\.htk of take "
                                          r"walk_002 is missing: the corpus folder is incomplete"):
         m.param_path(tmp_path, m.takes[1])
+
+
+def test_a_manifest_pickles(tmp_path):
+    """Worker processes (the server's builder, Dask) receive manifests by pickle."""
+    m = Manifest.read(OLD)
+    back = pickle.loads(pickle.dumps(m))
+    assert back == m and back.path == m.path
+    take = m.takes[0]
+    assert pickle.loads(pickle.dumps(take)) == take
