@@ -270,10 +270,16 @@ class ModelDir:
         with atomic_write(self.train_stats_path, "w") as f:
             json.dump(stats.to_dict(), f)
 
-    def write_recipe(self, corpus_dir, config: dict, report: dict) -> None:
+    def write_recipe(self, corpus_dir, config: dict, report: dict, *,
+                     blas_threads: int | None = None) -> None:
+        """``recipe.json``: the corpus folder (absolute), the settings, the BLAS
+        thread limit of the run and the report."""
+        record = {"corpus": os.path.abspath(os.fspath(corpus_dir)), "config": config}
+        if blas_threads is not None:
+            record["blas_threads"] = blas_threads
+        record["report"] = report
         with atomic_write(self.recipe_path, "w") as f:
-            json.dump({"corpus": os.path.abspath(os.fspath(corpus_dir)), "config": config,
-                       "report": report}, f, indent=1)
+            json.dump(record, f, indent=1)
 
     def install_final(self, iteration: int) -> None:
         """Copy ``hmm<iteration>/hmmdefs`` to the final ``hmmdefs`` (atomically)."""

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from gaitkit.blas import current_threads
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.corpus.modeldir import ModelDir, TrainStats
 from gaitkit.decode import hvite, results
@@ -486,5 +487,5 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     pass
     folder.write_manifest(manifest)
     folder.write_train_stats(_train_stats(corpus_dir, train))
-    folder.write_recipe(corpus_dir, config, report)
+    folder.write_recipe(corpus_dir, config, report, blas_threads=current_threads())
     return report
