@@ -33,7 +33,6 @@ import argparse
 import json
 import os
 import resource
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -236,8 +235,8 @@ def main(argv=None) -> int:
         for n in [int(v) for v in args.frames.split(",")]:
             refs = {}
             print(f"\nT = {n}, {DIM} static dims, one BLAS thread, fresh process per method")
-            print(f"| method | cold | warm | per frame (cold) | peak RSS | over inputs | "
-                  f"max abs diff |")
+            print("| method | cold | warm | per frame (cold) | peak RSS | over inputs | "
+                  "max abs diff |")
             print("|---|---|---|---|---|---|---|")
             times = {}
             for method in methods:

@@ -224,8 +224,8 @@ def part_b(covs, repeat):
                 if kind not in corpora:
                     corpora[kind] = make_corpus(tmp, kind)
                 corpus, manifest, takes = corpora[kind]
-                n = manifest["vec_size"]
-                mask = np.asarray(manifest["mask"]["input"], dtype=np.intp)
+                n = manifest.vec_size
+                mask = manifest.input
                 d = corpus / cov
                 for sub in ("hcompv", "hinit", "hrest", "hmm0", "hmm1", "hmm2", "hmm3"):
                     (d / sub).mkdir(parents=True, exist_ok=True)
@@ -239,7 +239,7 @@ def part_b(covs, repeat):
                           f"{str(exc).strip().splitlines()[-1]}")
                     continue
                 print(f"\n(b) trained {cov} {kind} models in {time.perf_counter() - t0:.1f} s")
-                groups = manifest["groups"]["input"]
+                groups = manifest.groups.input
                 try:
                     ms = read_mmf(mmf, hmm_list=["L", "R"])
                     evaluate(ms, takes, mask, repeat=repeat,
@@ -293,7 +293,6 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     partial path).  Then the per-frame push time of each and the memory
     of the default decoder after 1,000 and `memory_frames` frames.
     """
-    import os
     import tracemalloc
 
     from gaitkit.decode.results import Scorer
@@ -303,11 +302,11 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     from gaitkit.recipe.evaluate import PAPER
 
     model_set, manifest, stats = load_model_dir(model_dir)
-    rec = Reconstructor(model_set, manifest, train_mean=stats.get("mean"))
+    rec = Reconstructor(model_set, manifest, train_mean=None if stats is None else stats.mean)
     paper = Reconstructor(model_set, manifest, **PAPER)
     net = rec.decoder.network
     in_static = rec.in_static
-    n_static = int(manifest["n_static"])
+    n_static = manifest.n_static
     print(f"\n(c) {model_dir}: {len(model_set)} models, {net.n_states} network states; "
           f"default decoder observes {rec.decoder.n_dims} dims (bounds "
           f"{rec.decoder.durations}, resync {rec.options['resync']} per dim), the paper's "
@@ -315,17 +314,15 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     head = (f"  {'take':34s} {'steps':>5s} | {'default':>7s} {'%Corr':>6s} {'%Acc':>6s} "
             f"{'agree':>6s} | {'paper':>7s} {'%Corr':>6s} {'%Acc':>6s} {'agree':>6s}")
     print(head)
-    totals = {k: Scorer(list(manifest["labels"])) for k in ("default", "paper")}
+    totals = {k: Scorer(list(manifest.labels)) for k in ("default", "paper")}
     agree = {"default": [], "paper": []}
     times = {"default": [], "paper": []}
     frames_all = []
-    for f in manifest["files"]:
-        if f["split"] != "test":
-            continue
-        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+    for f in manifest.takes_of("test"):
+        data = read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
         ref_states = decode(net, data).states
         x = data[:, in_static]
-        ref = [lab for _, _, lab in f["steps"]]
+        ref = [lab for _, _, lab in f.steps]
         cells = []
         for key, r in (("default", rec), ("paper", paper)):
             obs = phase_features(r._phase_calibration.apply_all(x)) if key == "default" \
@@ -340,8 +337,8 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
                     times[key].append(time.perf_counter_ns() - t0)
             idx = np.array([d.index for d in out])
             steps = steps_of([d.label for d in out], [d.state for d in out])
-            c = Scorer(list(manifest["labels"])).add(f["name"], ref, steps)
-            totals[key].add(f["name"], ref, steps)
+            c = Scorer(list(manifest.labels)).add(f.name, ref, steps)
+            totals[key].add(f.name, ref, steps)
             agree[key].append(idx == ref_states)
             cells.append(f"{len(steps):7d} {c.percent_correct():6.1f} {c.percent_accuracy():6.1f} "
                          f"{100 * np.mean(idx == ref_states):5.1f}%")

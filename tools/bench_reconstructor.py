@@ -126,6 +126,7 @@ def main(argv=None) -> int:
 
 
 def _run(args) -> int:
+    from gaitkit.corpus import Manifest
     from gaitkit.realtime.reconstructor import Reconstructor
 
     print(f"load before: {_uptime()}" + ("  (with one competing busy process)"
@@ -138,10 +139,9 @@ def _run(args) -> int:
         else:
             print("making a synthetic corpus and models ...", file=sys.stderr)
             corpus, models = _make_models(tmp)
-        with open(os.path.join(models, "manifest.json"), encoding="utf-8") as f:
-            manifest = json.load(f)
-        print(f"models: {models} ({manifest['vec_size']} dims, "
-              f"{len(manifest['mask']['input_static'])} input statics)")
+        manifest = Manifest.of_corpus(corpus)
+        print(f"models: {models} ({manifest.vec_size} dims, "
+              f"{manifest.input_static.size} input statics)")
         rows = []
         print(f"{'configuration':38s} {'median us':>10s} {'p99 us':>8s} {'stream fps':>11s} "
               f"{'replay fps':>11s} {'x realtime':>10s}")

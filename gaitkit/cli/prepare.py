@@ -205,16 +205,16 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     finally:
         bar.close()
     write_record(out_dir, record)
-    files = manifest["files"]
-    n_test = sum(f["split"] == "test" for f in files)
+    files = manifest.takes
+    n_test = len(manifest.takes_of("test"))
     if not quiet:
         click.echo(f"gaitkit prepare: {_count(len(files), 'take')} "
-                   f"({sum(f['frames'] for f in files)} "
+                   f"({sum(f.frames for f in files)} "
                    f"frames, {len(files) - n_test} train, {n_test} test) of "
-                   f"{manifest['vec_size']} dims {manifest['parm_kind']} at "
-                   f"{manifest['frame_rate']:.6g} fps into {out_dir}")
+                   f"{manifest.vec_size} dims {manifest.parm_kind} at "
+                   f"{manifest.frame_rate:.6g} fps into {out_dir}")
         click.echo(f"gaitkit prepare: {_STATUS[status]}")
-        left = [(len(manifest["excluded"]), "left out"), (len(manifest["failed"]), "skipped")]
+        left = [(len(manifest.excluded), "left out"), (len(manifest.failed), "skipped")]
         if any(n for n, _ in left):
             click.echo("gaitkit prepare: " + ", ".join(f"{_count(n, 'take')} {what}"
                                                        for n, what in left if n)

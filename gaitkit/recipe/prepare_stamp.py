@@ -15,7 +15,8 @@ import hashlib
 import json
 import os
 
-from gaitkit.errors import UsageError
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write
 
 __all__ = ["STAMP_NAME", "PrepareRecord", "prepare_record", "check_corpus", "write_record",
@@ -94,11 +95,10 @@ def _read_record(out_dir):
 def _complete(out_dir) -> bool:
     """Whether the corpus' manifest and every parameter file it lists exist."""
     try:
-        with open(os.path.join(out_dir, "manifest.json"), encoding="utf-8") as f:
-            files = json.load(f)["files"]
-        return all(os.path.isfile(os.path.join(out_dir, t["param"])) for t in files)
-    except (OSError, ValueError, KeyError, TypeError):
+        manifest = Manifest.of_corpus(out_dir)
+    except (GaitkitError, OSError, ValueError):
         return False
+    return all(os.path.isfile(manifest.param_path(out_dir, t)) for t in manifest.takes)
 
 
 def _flat(settings: dict) -> dict:

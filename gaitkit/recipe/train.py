@@ -7,13 +7,10 @@ found on ``PATH`` or in ``$HTK_BIN``, run with the options' command line.
 gaitkit's later steps read the resulting MMF either way, so the two can be
 cross-checked.
 
-The model folder::
-
-    proto                 the prototype (flat, 0.6 stay / 0.4 next)
-    hcompv/ hinit/ hrest/ hmm0/ hmm1/ ...   every stage, with its log
-    hmmdefs               the final model set (copy of the last hmmN)
-    models.list, manifest.json (the corpus'), train_stats.json, recipe.json
-    work/train.scp        the training files (absolute paths)
+The model folder's layout is :class:`gaitkit.corpus.ModelDir`'s: the
+prototype, every stage with its log (``hcompv/ hinit/ hrest/ hmm0/
+hmm1/ ...``), the final ``hmmdefs``, ``models.list``, the corpus'
+``manifest.json``, ``train_stats.json`` and ``recipe.json``.
 
 Each stage records what it was run with (``.stamps/<stage>.json``): its
 command, settings and the SHA-256 of its input files (parameter files,
@@ -22,6 +19,7 @@ is unchanged and whose outputs exist, whatever the files' times.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import io
@@ -34,6 +32,8 @@ import time
 import numpy as np
 
 from gaitkit.blas import current_threads
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.corpus.modeldir import ModelDir, TrainStats
 from gaitkit.decode import hvite, results
 from gaitkit.decode.hvite import HViteOptions
 from gaitkit.decode.results import HResultsOptions
@@ -42,7 +42,9 @@ from gaitkit.fileio import atomic_write, read_text_or_none
 from gaitkit.htk import hhed
 from gaitkit.htk.args import beam_triple
 from gaitkit.htk.hhed import HHEdOptions
+from gaitkit.htk.hmmlist import write_hmm_list
 from gaitkit.htk.mmf import read_mmf
+from gaitkit.htk.param import read_param
 from gaitkit.recipe.cluster import InProcessEngine
 from gaitkit.recipe.config import config_digest, load_config
 from gaitkit.recipe.tune import SHRINKAGE_GRID, choose_shrinkage
@@ -266,8 +268,8 @@ def _file_digest(paths, cache=None):
 class _Stages:
     """Skip stages whose inputs (by content) and settings are unchanged."""
 
-    def __init__(self, model_dir, force=False):
-        self.dir = os.path.join(model_dir, ".stamps")
+    def __init__(self, model_dir: ModelDir, force=False):
+        self.folder = model_dir
         self.force = force
         self._digests = {}
 
@@ -277,7 +279,7 @@ class _Stages:
     def done(self, stage, key, outputs):
         if self.force:
             return False
-        path = os.path.join(self.dir, stage + ".json")
+        path = self.folder.stamp(stage)
         try:
             with open(path, encoding="utf-8") as f:
                 old = json.load(f)
@@ -286,29 +288,26 @@ class _Stages:
         return old.get("key") == key and all(os.path.exists(o) for o in outputs)
 
     def mark(self, stage, key, seconds, engine="in process"):
-        with atomic_write(os.path.join(self.dir, stage + ".json"), "w") as f:
+        with atomic_write(self.folder.stamp(stage), "w") as f:
             json.dump({"key": key, "seconds": round(seconds, 3), "engine": engine}, f)
 
 
-def _train_stats(corpus_dir, manifest, files):
-    from gaitkit.htk.param import read_param
-
+def _train_stats(corpus_dir, files) -> TrainStats:
     total, s1, s2 = 0, None, None
     for f in files:
-        data = read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+        data = read_param(os.path.join(corpus_dir, f.param)).data.astype(np.float64)
         s1 = data.sum(0) if s1 is None else s1 + data.sum(0)
         s2 = (data ** 2).sum(0) if s2 is None else s2 + (data ** 2).sum(0)
         total += data.shape[0]
     mean = s1 / total
-    return {"frames": int(total), "mean": mean.tolist(),
-            "std": np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)).tolist()}
+    return TrainStats(int(total), mean, np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)))
 
 
 def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
     """The mapping's shrinkage by leave-one-take-out (:mod:`gaitkit.recipe.tune`);
     None where it cannot run (diagonal models, fewer than two training takes)."""
     model_set = read_mmf([mmf_path])
-    n_train = sum(f["split"] == "train" for f in manifest["files"])
+    n_train = len(manifest.takes_of("train"))
     full = all(m.gaussian.is_full for h in model_set for st in h.states
                for sm in st.streams for m in sm.mixtures)
     if n_train < 2 or not full:
@@ -316,7 +315,7 @@ def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
         return None
     t0 = time.perf_counter()
     tuning = choose_shrinkage(model_set, manifest, corpus_dir,
-                              train_mean=train_stats.get("mean"))
+                              train_mean=train_stats.mean)
     report["tune"] = round(time.perf_counter() - t0, 3)
     return tuning
 
@@ -372,35 +371,30 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     config = config or load_config()
     tc = config["train"]
     corpus_dir, model_dir = os.fspath(corpus_dir), os.fspath(model_dir)
-    man_path = os.path.join(corpus_dir, "manifest.json")
-    if not os.path.isfile(man_path):
-        raise UsageError(f"{corpus_dir} is not a prepared corpus (no manifest.json); "
-                         f"run 'gaitkit prepare' first")
-    with open(man_path, encoding="utf-8") as f:
-        manifest = json.load(f)
-    train = [f for f in manifest["files"] if f["split"] == "train"]
+    manifest = Manifest.of_corpus(corpus_dir)
+    train = manifest.takes_of("train")
     if not train:
         raise UsageError(f"{corpus_dir}: the corpus has no training takes")
-    labels = manifest["labels"]
+    labels = list(manifest.labels)
     engine = engine or InProcessEngine()
     backend = Backend(tc["backend"], e_step=functools.partial(
         sharded_e_step, engine=engine, shard_frames=shard_frames, ship_data=ship_data))
-    os.makedirs(model_dir, exist_ok=True)
-    stages = _Stages(model_dir, force)
-    j = lambda *p: os.path.join(model_dir, *p)                       # noqa: E731
-    scp = j("work", "train.scp")
-    params = [os.path.abspath(os.path.join(corpus_dir, f["param"])) for f in train]
+    folder = ModelDir(model_dir)
+    folder.create()
+    stages = _Stages(folder, force)
+    j = folder.join
+    scp = folder.train_scp
+    params = [os.path.abspath(manifest.param_path(corpus_dir, f)) for f in train]
     new_scp = "".join(p + "\n" for p in params)
     old = read_text_or_none(scp)
     if old != new_scp:
         with atomic_write(scp, "w") as f:
             f.write(new_scp)
-    cfg = os.path.join(corpus_dir, manifest["lists"]["config"])
-    mlf = os.path.join(corpus_dir, manifest["lists"]["mlf"])
-    models_list = j("models.list")
-    with atomic_write(models_list, "w") as f:
-        f.write("".join(m + "\n" for m in labels))
-    empty_hed = j("work", "empty.hed")
+    cfg = manifest.list_path(corpus_dir, "config")
+    mlf = manifest.list_path(corpus_dir, "mlf")
+    models_list = folder.models_list
+    write_hmm_list(models_list, labels)
+    empty_hed = folder.empty_hed
     if not os.path.isfile(empty_hed):
         with atomic_write(empty_hed, "w") as f:
             f.write("")
@@ -437,11 +431,11 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         return stages.key(name, [backend.name] + options.to_argv(), inputs)
 
     # proto
-    proto = j("proto")
-    proto_key = config_digest(manifest["vec_size"], manifest["parm_kind"], tc["states"],
+    proto = folder.proto
+    proto_key = config_digest(manifest.vec_size, manifest.parm_kind, tc["states"],
                               tc["covariance"])
     if force or not stages.done("proto", proto_key, [proto]):
-        write_proto(proto, manifest["vec_size"], manifest["parm_kind"], tc["states"],
+        write_proto(proto, manifest.vec_size, manifest.parm_kind, tc["states"],
                     tc["covariance"])
         stages.mark("proto", proto_key, 0.0)
     done[0] += 1
@@ -456,7 +450,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     cov = "FullC" if tc["covariance"] == "full" else "DiagC"
     with open(j("hcompv", "vFloors"), encoding="utf-8") as f:
         floors = f.read()
-    text = f"~o <VecSize> {manifest['vec_size']} <{manifest['parm_kind']}> <{cov}>\n" + floors
+    text = f"~o <VecSize> {manifest.vec_size} <{manifest.parm_kind}> <{cov}>\n" + floors
     if read_text_or_none(macros) != text:
         with atomic_write(macros, "w") as f:
             f.write(text)
@@ -506,29 +500,27 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
             if progress:
                 progress(name, done[0], total)
     # HHEd merge
-    os.makedirs(j("hmm0"), exist_ok=True)
+    os.makedirs(folder.hmm_dir(0), exist_ok=True)
     stage("hmm0", HHEdOptions(**std, macro_files=(macros, *(j("hrest", m) for m in labels)),
-                              out_file=j("hmm0", "hmmdefs"), edit_script=empty_hed,
+                              out_file=folder.hmm(0), edit_script=empty_hed,
                               hmm_list=models_list),
-          [macros] + [j("hrest", m) for m in labels], [j("hmm0", "hmmdefs")],
+          [macros] + [j("hrest", m) for m in labels], [folder.hmm(0)],
           j("hmm0", "hhed.log"))
     # HERest iterations
     prune = tuple(float(v) for v in tc["pruning"])
     beam = beam_triple(prune, "HERest") if prune else None
     for i in range(1, n_iter + 1):
-        d = j(f"hmm{i}")
+        d = folder.hmm_dir(i)
         os.makedirs(d, exist_ok=True)
         options = HERestOptions(**common, beam=beam, min_examples=int(tc["min_examples"]),
                                 scripts=(scp,), mlfs=(mlf,),
                                 stats_file=os.path.join(d, "stats"),
-                                macro_files=(j(f"hmm{i - 1}", "hmmdefs"),), out_dir=d,
+                                macro_files=(folder.hmm(i - 1),), out_dir=d,
                                 hmm_list=models_list)
-        stage(f"hmm{i}", options, params + [mlf, j(f"hmm{i - 1}", "hmmdefs")],
-              [os.path.join(d, "hmmdefs")], os.path.join(d, "herest.log"))
-    last = j(f"hmm{n_iter}", "hmmdefs")
-    with open(last, "rb") as src, atomic_write(j("hmmdefs"), "wb") as dst:
-        shutil.copyfileobj(src, dst)
-    log = os.path.join(os.path.dirname(last), "herest.log") if n_iter else None
+        stage(f"hmm{i}", options, params + [mlf, folder.hmm(i - 1)],
+              [folder.hmm(i)], os.path.join(d, "herest.log"))
+    folder.install_final(n_iter)
+    log = os.path.join(folder.hmm_dir(n_iter), "herest.log") if n_iter else None
     if log and os.path.isfile(log):
         for line in read_text_or_none(log).splitlines():
             if "average log prob per frame" in line.lower():
@@ -536,27 +528,24 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     report["log_prob_per_frame"] = float(line.split("=")[-1].split()[0])
                 except ValueError:
                     pass
-    train_stats = _train_stats(corpus_dir, manifest, train)
-    manifest = dict(manifest)
-    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [last] + params)
-    if stages.done("tune", tune_key, [j("tuning.json")]):
-        with open(j("tuning.json"), encoding="utf-8") as f:
+    train_stats = _train_stats(corpus_dir, train)
+    tuning_path = j("tuning.json")
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [folder.hmm(n_iter)] + params)
+    if stages.done("tune", tune_key, [tuning_path]):
+        with open(tuning_path, encoding="utf-8") as f:
             tuning = json.load(f)
         report["tune"] = "skipped"
     else:
-        tuning = _tune_stage(last, manifest, corpus_dir, train_stats, report)
+        tuning = _tune_stage(folder.hmm(n_iter), manifest, corpus_dir, train_stats, report)
         if tuning is not None:
-            with atomic_write(j("tuning.json"), "w") as f:
+            with atomic_write(tuning_path, "w") as f:
                 json.dump(tuning, f, indent=1)
-            stages.mark("tune", tune_key, report["tune"])
+            stages.mark("tune", tune_key, report["tune"], engine.describe())
     if tuning is not None:
-        manifest["tuning"] = {k: tuning[k] for k in ("shrinkage", "input_deltas",
-                                                     "delay_frames", "error_deg")}
-    with atomic_write(j("manifest.json"), "w") as f:
-        json.dump(manifest, f, indent=1)
-    with atomic_write(j("train_stats.json"), "w") as f:
-        json.dump(train_stats, f)
-    with atomic_write(j("recipe.json"), "w") as f:
-        json.dump({"corpus": os.path.abspath(corpus_dir), "config": config,
-                   "blas_threads": current_threads(), "report": report}, f, indent=1)
+        manifest = dataclasses.replace(manifest, extra={
+            **manifest.extra, "tuning": {k: tuning[k] for k in ("shrinkage", "input_deltas",
+                                                               "delay_frames", "error_deg")}})
+    folder.write_manifest(manifest)
+    folder.write_train_stats(train_stats)
+    folder.write_recipe(corpus_dir, config, report, blas_threads=current_threads())
     return report

@@ -44,7 +44,7 @@ SHRINKAGE_GRID = (0.0, 0.1, 0.3, 1.0, 3.0)
 
 def _alignments(model_set, manifest, takes):
     """Per take, per frame the (model, state number) of the offline alignment."""
-    net = alternating(model_set, list(manifest.get("labels") or model_set.names))
+    net = alternating(model_set, list(manifest.labels))
     out = []
     for full in takes:
         path = viterbi_decode(net, full).states
@@ -104,7 +104,7 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     Parameters
     ----------
     model_set : ModelSet
-    manifest : dict
+    manifest : Manifest
         The corpus manifest (its ``train`` takes are used).
     corpus_dir : str or os.PathLike
     grid : sequence of float
@@ -125,29 +125,29 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
         "delay_frames", "error_deg", "per_take"}...], "takes": [...]}``.
     """
     corpus_dir = os.fspath(corpus_dir)
-    files = [f for f in manifest["files"] if f["split"] == "train"]
+    files = manifest.takes_of("train")
     if len(files) < 2:
         raise UsageError(f"{corpus_dir}: leave-one-take-out needs two training takes or "
                          f"more, the corpus has {len(files)}")
     grid = [float(g) for g in grid]
     if not grid or min(grid) < 0:
         raise UsageError(f"the shrinkage grid must be numbers >= 0, got {grid!r}")
-    n_static = int(manifest["n_static"])
-    takes = [read_param(os.path.join(corpus_dir, f["param"])).data.astype(np.float64)
+    n_static = manifest.n_static
+    takes = [read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
              for f in files]
     alignments = _alignments(model_set, manifest, takes)
-    in_static = np.asarray(manifest["mask"]["input_static"], dtype=np.intp)
+    in_static = manifest.input_static
     candidates = [(s, False) for s in grid]
-    if int(manifest["vec_size"]) // n_static >= 2:
+    if manifest.vec_size // n_static >= 2:
         candidates += [(s, "causal") for s in grid]
         if allow_delay:
             candidates += [(s, True) for s in grid]
     errors = np.zeros((len(candidates), len(files)))
     for k, f in enumerate(files):
         if progress:
-            progress(f["name"])
+            progress(f.name)
         fold = fold_model_set(model_set, takes, alignments, k)
-        others = [(g["name"], take_style(g["name"], g.get("style")), takes[i][:, :n_static])
+        others = [(g.name, take_style(g.name, g.style), takes[i][:, :n_static])
                   for i, g in enumerate(files) if i != k]
         scorer = TakeScorer(manifest, others)
         statics = takes[k][:, :n_static]
@@ -167,4 +167,4 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
             "error_deg": float(mean[best]),
             "criterion": "mean geodesic angle of the output joints (deg), "
                          "leave one training take out",
-            "table": table, "takes": [f["name"] for f in files]}
+            "table": table, "takes": [f.name for f in files]}

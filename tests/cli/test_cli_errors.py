@@ -1,6 +1,7 @@
 """Bad input ends in ``gaitkit: error: FILE:PLACE: ...`` and exit 1, never a traceback
 (issue 15, "No tracebacks"); a low frame rate is not bad input."""
 import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -156,6 +157,7 @@ def test_synthesise_an_unknown_step_lists_the_models(tmp_path, monkeypatch):
     models = ModelSet(Options(vec_size=1, parm_kind="USER", cov_kind="DIAGC"),
                       {n: HMM(n, [State([Stream([Mixture(1.0, Gaussian.diagonal([0.0], [1.0]))])])],
                               tm) for n in ("R", "L")}, {})
-    monkeypatch.setattr(S, "load_model_dir", lambda d: (models, {"samp_period": 333333}, None))
+    monkeypatch.setattr(S.ModelDir, "load",
+                        lambda self: (models, SimpleNamespace(samp_period=333333), None))
     result = run("synthesise", tmp_path, "--steps", "LRXR", "-o", tmp_path / "walk")
     assert_gaitkit_error(result, r"no model named X; the model set has L, R$")
