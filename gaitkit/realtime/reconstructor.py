@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -35,11 +36,12 @@ import numpy as np
 from gaitkit.decode.network import alternating, free_loop
 from gaitkit.decode.online import OnlineDecoder
 from gaitkit.errors import GaitkitError, UsageError
+from gaitkit.realtime.options import ReconstructorOptions
 from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows, regression_windows
 
-__all__ = ["Reconstructor", "OutputFrame", "Calibration", "load_model_dir", "corpus_windows",
+__all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir", "corpus_windows",
            "ENGINES", "CALIBRATIONS", "ASSIGNMENTS"]
 
 ENGINES = ("window", "recursive")
@@ -69,6 +71,50 @@ class OutputFrame:
     label: str
     state: int
     score: float
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayResult:
+    """What a file replay produced (:meth:`Reconstructor.replay`).
+
+    Attributes
+    ----------
+    outputs : ndarray, shape (T, n_output_static)
+        Output statics per input frame.
+    labels : list of str, length T
+        The decoded model (step) of each frame.
+    states : ndarray of int, shape (T,)
+        The decoded HTK state numbers.
+    wall_seconds : float
+        Time of the whole replay.
+    push_seconds : ndarray, shape (T + 1,), or None
+        A streamed, timed replay: the time of each :meth:`Reconstructor.push`
+        and, last, of the flush.  None for a take-at-a-time replay.
+    """
+    outputs: np.ndarray
+    labels: list
+    states: np.ndarray
+    wall_seconds: float
+    push_seconds: np.ndarray | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.outputs.shape[0])
+
+    def stats(self, frame_rate) -> dict:
+        """Throughput (``replay_fps``, ``realtime_factor`` at `frame_rate`,
+        frames per second) and, for a timed stream, the per-push latency
+        percentiles (``median_us``, ``p90_us``, ``p99_us``, ``max_us``,
+        ``mean_us``, microseconds)."""
+        n = self.n_frames
+        fps = n / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+        out = {"frames": n, "replay_fps": fps, "realtime_factor": fps / float(frame_rate)}
+        if self.push_seconds is not None and n:
+            us = np.asarray(self.push_seconds[:n], dtype=np.float64) * 1e6
+            out.update(median_us=float(np.median(us)), p90_us=float(np.percentile(us, 90)),
+                       p99_us=float(np.percentile(us, 99)), max_us=float(us.max()),
+                       mean_us=float(us.mean()))
+        return out
 
 
 class Calibration:
@@ -201,40 +247,22 @@ class Reconstructor:
         Step models over the corpus' full vectors (statics, deltas, accels).
     manifest : dict
         The corpus manifest (``gaitkit prepare``).
-    strategy : {"viterbi", "filter", "fixed-lag"}
-        Decoder decision strategy; `lag` frames of delay for fixed-lag.
-    lag : int
-    past, current, future : int
-        P, C, F of the state queue (defaults 20, 1, 0: no added delay).
-    mapping : bool
-        Covariance-based mapping; False gives every frame its state's mean
-        (the "average walk").
-    engine : {"window", "recursive"}
-        MAGE window MLPG over the queue, or the recursive (Kalman) engine.
-    covariance : {"diag", "full"}
-        MLPG with per-dimension precisions or full precision blocks.
-    input_deltas : bool
-        Observe the input deltas as well; they need the delta window's
-        future frames (one frame of delay with HTS windows).
-    calibration : {"none", "offset", "adaptive"}
-    calibration_seconds : float
+    options : ReconstructorOptions, optional
+        Decoder, mapping, queue and engine settings (their help, limits and
+        defaults: :data:`gaitkit.realtime.options.SETTINGS`); the defaults
+        when not given.
     train_mean : ndarray, optional
         Mean of every model dimension over the training data (needed by a
         calibration).
-    network : {"alternating", "free-loop"}
-    shrinkage : float, >= 0
-        Ridge shrinkage of the per-state regressions, relative to the input
-        variances (0, the default, is the exact conditional of the paper).
-        With few training frames per state the exact regression overfits;
-        0.3 to 1 generalises better on the Bandai corpus.
-    assignment : {"hard", "soft"}
-        ``"hard"`` (the paper's): each frame is mapped with its decoded
-        state only.  ``"soft"``: with every state, weighted by the decoder's
-        filtered posteriors (precisions and precision-weighted means
-        summed), which removes the jumps at state changes.
+    **settings
+        Settings by name (``past=10, strategy="filter"``), applied over
+        `options`.
 
     Attributes
     ----------
+    settings : ReconstructorOptions
+    options : dict
+        The same as a dict (for status replies).
     input_dim, output_dim : int
     input_names, output_names : list of str
     frame_rate : float
@@ -242,31 +270,18 @@ class Reconstructor:
         Frames between an input frame and its output frame.
     """
 
-    def __init__(self, model_set, manifest, *, strategy="viterbi", lag=0, past=20, current=1,
-                 future=0, mapping=True, engine="window", covariance="diag",
-                 input_deltas=False, calibration="none", calibration_seconds=2.0,
-                 train_mean=None, network="alternating", assignment="hard", shrinkage=0.0):
-        if engine not in ENGINES:
-            raise UsageError(f"unknown engine {engine!r} (choose {', '.join(ENGINES)})")
-        if assignment not in ASSIGNMENTS:
-            raise UsageError(f"unknown assignment {assignment!r} "
-                             f"(choose {', '.join(ASSIGNMENTS)})")
-        for v, what in ((past, "past"), (current, "current"), (future, "future")):
-            if not (isinstance(v, (int, np.integer)) and v >= 0):
-                raise UsageError(f"{what} must be a whole number >= 0, got {v!r}")
-        if current < 1:
-            raise UsageError(f"current must be >= 1, got {current}")
-        if isinstance(shrinkage, bool) or not (isinstance(shrinkage, (int, float))
-                                               and shrinkage >= 0):
-            raise UsageError(f"shrinkage must be a number >= 0, got {shrinkage!r}")
+    def __init__(self, model_set, manifest, options: ReconstructorOptions | None = None, *,
+                 train_mean=None, **settings):
+        o = options if options is not None else ReconstructorOptions()
+        if settings:
+            o = o.changed(**settings)
+        strategy, lag, past, current, future = o.strategy, o.lag, o.past, o.current, o.future
+        mapping, covariance, input_deltas = o.mapping, o.covariance, o.input_deltas
+        calibration, network, assignment = o.calibration, o.network, o.assignment
         self.model_set = model_set
         self.manifest = manifest
-        self.options = dict(strategy=strategy, lag=int(lag), past=int(past),
-                            current=int(current), future=int(future), mapping=bool(mapping),
-                            engine=engine, covariance=covariance,
-                            input_deltas=bool(input_deltas), calibration=calibration,
-                            calibration_seconds=float(calibration_seconds), network=network,
-                            assignment=assignment, shrinkage=float(shrinkage))
+        self.settings = o
+        self.options = o.as_dict()
         n_static = int(manifest["n_static"])
         vec_size = int(manifest["vec_size"])
         if model_set.options.vec_size != vec_size:
@@ -309,7 +324,7 @@ class Reconstructor:
             state_labels.append((hmm.name, k))
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
         self.mapping = StateMapping(gaussians, map_x, y_dims, covariance=covariance,
-                                    labels=state_labels, warn=False, shrinkage=shrinkage)
+                                    labels=state_labels, warn=False, shrinkage=o.shrinkage)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
@@ -318,7 +333,7 @@ class Reconstructor:
         self._net_labels = [str(m) for m in net.state_model]
         self._net_state_num = np.asarray(net.state_num, dtype=np.intp)
         # synthesis engine
-        if engine == "window":
+        if o.engine == "window":
             self.engine = WindowMLPG(windows, out_static.size, past, current, future,
                                      covariance=covariance)
         elif covariance == "diag":
@@ -335,7 +350,7 @@ class Reconstructor:
         self._train_mean = train_mean
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
-                                       self.frame_rate, calibration_seconds)
+                                       self.frame_rate, o.calibration_seconds)
         # input deltas: the corpus' delta window over the calibrated input,
         # clamped at the take's start (as HCopy does), `right` frames late
         self._delta_win = windows[1] if input_deltas else None
@@ -365,21 +380,29 @@ class Reconstructor:
         self._obs = {}                                 # frame -> observed vector
         self._decisions = deque()                      # (frame, label, state, score)
 
-    def configure(self, **changes) -> None:
-        """Change options (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
+    def configure(self, options: ReconstructorOptions | None = None, **changes) -> None:
+        """Change settings (``past``, ``future``, ``mapping``, ``strategy``, ``lag``, ...).
 
-        The reconstructor is rebuilt with the new options (the per-model
-        precomputation runs again) and starts a new take.
+        The reconstructor is rebuilt with the new settings (the per-model
+        precomputation runs again) and starts a new take.  Leaving the
+        fixed-lag strategy without naming a lag sets it to 0.
+
+        Parameters
+        ----------
+        options : ReconstructorOptions, optional
+            All the settings at once (then `changes` apply over them).
+        **changes
+            Settings by name; None values are ignored.
+
+        Raises
+        ------
+        UsageError
+            An unknown setting or a value outside its limits; this
+            reconstructor is then left as it was.
         """
-        unknown = set(changes) - set(self.options)
-        if unknown:
-            raise UsageError(f"unknown reconstructor option(s): {', '.join(sorted(unknown))}")
-        opts = dict(self.options)
-        opts.update({k: v for k, v in changes.items() if v is not None})
-        if opts.get("strategy") != "fixed-lag" and "lag" not in changes:
-            opts["lag"] = 0
+        target = (options if options is not None else self.settings).changed(**changes)
         # build the new one first: a bad option leaves this one as it was
-        new = Reconstructor(self.model_set, self.manifest, train_mean=self._train_mean, **opts)
+        new = Reconstructor(self.model_set, self.manifest, target, train_mean=self._train_mean)
         self.__dict__.update(new.__dict__)
 
     def describe(self) -> dict:
@@ -499,28 +522,7 @@ class Reconstructor:
         frames += self._emit(self.engine.flush())
         return frames
 
-    def replay(self, inputs) -> tuple:
-        """File replay computed a take at a time: the frames :meth:`run` gives.
-
-        The decoder scores every frame in one batched call (and, with the
-        ``"viterbi"`` strategy, decides them by the bare partial-Viterbi
-        recursion, :meth:`OnlineDecoder.viterbi_states`); the mapping maps the
-        decided states' models in one call; the MLPG over the state queue is
-        the engine's :meth:`run_weighted` (short windows solved together,
-        longer ones pushed frame by frame).  The decisions and frames are the
-        streaming ones.  (The soft assignment needs each frame's posteriors
-        as they come: it replays through :meth:`run`.)
-
-        Parameters
-        ----------
-        inputs : ndarray, shape (T, input_dim)
-
-        Returns
-        -------
-        outputs : ndarray, shape (T, output_dim)
-        labels : list of str, length T
-        states : ndarray of int, shape (T,)
-        """
+    def _check_take(self, inputs):
         x = np.asarray(inputs, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.input_dim:
             raise GaitkitError(f"replay takes frames of shape (T, {self.input_dim}), "
@@ -528,10 +530,86 @@ class Reconstructor:
         bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
         if bad.size:
             raise GaitkitError(f"frame {bad[0]}: input has NaN or infinite values")
-        if self._soft or x.shape[0] == 0:
-            outputs, frames = self.run(x)
-            return outputs, [f.label for f in frames], np.array([f.state for f in frames],
-                                                                 dtype=np.intp)
+        return x
+
+    def _stream(self, x, timed=False, frames=None):
+        """Push every frame of `x` and flush (from a reset): the streamed replay.
+
+        Returns ``(outputs, labels, states, push_seconds)``; `frames`, a
+        list, also collects the :class:`OutputFrame` objects.
+        """
+        self.reset()
+        n = x.shape[0]
+        out = np.zeros((n, self.output_dim))
+        labels = [""] * n
+        states = np.zeros(n, dtype=np.intp)
+        times = np.empty(n + 1) if timed else None
+        clock = time.perf_counter
+        ready = []
+        for t in range(n):
+            if timed:
+                t0 = clock()
+                ready = self.push(x[t])
+                times[t] = clock() - t0
+            else:
+                ready = self.push(x[t])
+            for f in ready:
+                out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
+            if frames is not None:
+                frames += ready
+        t0 = clock()
+        ready = self.flush()
+        if timed:
+            times[n] = clock() - t0
+        for f in ready:
+            out[f.index], labels[f.index], states[f.index] = f.values, f.label, f.state
+        if frames is not None:
+            frames += ready
+        if self.frames_out != n:
+            raise GaitkitError(f"the reconstructor returned {self.frames_out} frames for "
+                               f"{n} input frames")
+        return out, labels, states, times
+
+    def replay(self, inputs, *, stream=False, timed=False) -> ReplayResult:
+        """File replay: the frames that streaming the take gives.
+
+        By default the take is computed a take at a time: the decoder
+        scores every frame in one batched call (and, with the
+        ``"viterbi"`` strategy, decides them by the bare partial-Viterbi
+        recursion, :meth:`OnlineDecoder.viterbi_states`); the mapping maps
+        the decided states' models in one product per state; the MLPG is
+        the engine's :meth:`run_weighted` (one compiled loop with numba).
+        The decisions and frames are the streaming ones.  With `stream`
+        (or `timed`, or the soft assignment, which needs each frame's
+        posteriors as they come) every frame is pushed as a live stream
+        would, and `timed` records the time of each push.
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (T, input_dim)
+        stream : bool
+        timed : bool
+            Stream and time every push (``ReplayResult.push_seconds``).
+
+        Returns
+        -------
+        ReplayResult
+        """
+        x = self._check_take(inputs)
+        # No BLAS limit is entered here (nor per push): threadpoolctl reads
+        # the process' library list on every entry, ~2-5 ms, more than a
+        # short take's whole replay (tools/bench_reconstructor.py
+        # --gc-freeze).  The realtime path relies on the process-wide limit
+        # set once at start-up (every gaitkit command does it, --threads;
+        # a script calls gaitkit.blas.use_threads).
+        wall = time.perf_counter()
+        if stream or timed or self._soft or x.shape[0] == 0:
+            outputs, labels, states, times = self._stream(x, timed=timed)
+            return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
+        outputs, labels, states = self._replay_batched(x)
+        return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
+
+    def _replay_batched(self, x):
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
@@ -554,9 +632,11 @@ class Reconstructor:
         s = self._net_to_map[net_states]
         wm = m.weighted_offsets[s]
         if self.options["mapping"] and m.nx:
-            for u in np.unique(s):                 # one product per state used
-                rows = s == u
-                wm[rows] += obs[rows] @ m.weighted_regressions[u].T
+            # one product per state used: the frames sorted by state
+            order = np.argsort(s, kind="stable")
+            bounds = np.flatnonzero(np.diff(s[order])) + 1
+            for rows in np.split(order, bounds):
+                wm[rows] += obs[rows] @ m.weighted_regressions[s[rows[0]]].T
         outputs = self.engine.run_weighted(wm, m.precisions[s])
         self.frames_in = self.frames_out = n
         self._flushed = True
@@ -564,7 +644,8 @@ class Reconstructor:
                 self._net_state_num[net_states])
 
     def run(self, inputs) -> tuple:
-        """Reconstruct a whole take as if streamed (file replay).
+        """The streamed replay with every :class:`OutputFrame` (scores
+        included): what :meth:`replay` with ``stream=True`` computes.
 
         Parameters
         ----------
@@ -575,13 +656,6 @@ class Reconstructor:
         outputs : ndarray, shape (T, output_dim)
         frames : list of OutputFrame
         """
-        self.reset()
         frames = []
-        for x in np.asarray(inputs, dtype=np.float64):
-            frames += self.push(x)
-        frames += self.flush()
-        if len(frames) != len(inputs):
-            raise GaitkitError(f"the reconstructor returned {len(frames)} frames for "
-                               f"{len(inputs)} input frames")
-        return np.stack([f.values for f in frames]) if frames else \
-            np.zeros((0, self.output_dim)), frames
+        outputs = self._stream(np.asarray(inputs, dtype=np.float64), frames=frames)[0]
+        return outputs, frames

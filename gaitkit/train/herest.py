@@ -34,7 +34,8 @@ from gaitkit.htk.script import read_script
 from gaitkit.htk.session import Session, data_files, frames_of
 from gaitkit.train.driver import TrainOptions, check_covariances, check_out_dir, \
     update_flags_switch
-from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
+from gaitkit.train.forward_backward import (Composite, GaussianScorer, forward_backward,
+                                            forward_backward_batch)
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 
@@ -46,6 +47,10 @@ __all__ = ["PreparedSet", "accumulate_utterance", "collect", "reestimate",
 MIN_LOG_FWD = 10.0
 #: HERest's mixture-occupancy threshold, log gamma.
 MIN_LOG_OCC = -10.0
+#: Frames of consecutive utterances scored and run through forward-backward
+#: together by :func:`collect` (bounds the padded arrays' memory: about
+#: 3 x GROUP_FRAMES x states x 8 bytes).
+GROUP_FRAMES = 2048
 
 
 class PreparedSet:
@@ -86,6 +91,44 @@ class PreparedSet:
             self.pdf_index[hmm.name] = np.asarray(idx, dtype=np.intp)
         self.scorer = GaussianScorer(self.gaussians, names)
         self._composites = {}
+
+    @property
+    def state_keys(self):
+        """The (model name, 0-based state) pairs, in model-set order."""
+        if not hasattr(self, "_state_keys"):
+            self._state_keys = [(h.name, k) for h in self.model_set
+                                for k in range(len(h.states))]
+            self._key_index = {key: i for i, key in enumerate(self._state_keys)}
+            self.trans_layout, start = {}, 0
+            for h in self.model_set:
+                self.trans_layout[h.name] = (start, h.num_states)
+                start += h.num_states ** 2
+            self.trans_size = start
+        return self._state_keys
+
+    def pooling(self, comp) -> np.ndarray:
+        """0/1 matrix (S, K) taking `comp`'s states onto :attr:`state_keys`."""
+        cached = getattr(comp, "_pooling", None)
+        if cached is None:
+            keys = self.state_keys
+            cached = np.zeros((comp.n_states, len(keys)))
+            for s in range(comp.n_states):
+                key = (comp.hmms[comp.state_occ[s]].name, int(comp.state_local[s]) - 2)
+                cached[s, self._key_index[key]] = 1.0
+            comp._pooling = cached
+        return cached
+
+    def trans_cells(self, comp) -> np.ndarray:
+        """For each arc item of `comp`, its cell in the flat transition counts."""
+        cached = getattr(comp, "_trans_cells", None)
+        if cached is None:
+            self.state_keys
+            it = comp.items
+            start = np.array([self.trans_layout[h.name][0] for h in comp.hmms])
+            size = np.array([self.trans_layout[h.name][1] for h in comp.hmms])
+            cached = start[it.occ] + it.i * size[it.occ] + it.j
+            comp._trans_cells = cached
+        return cached
 
     def composite(self, names) -> Composite:
         """The composite model of a label sequence (cached per sequence)."""
@@ -142,40 +185,76 @@ def accumulate_utterance(acc: Accumulators, prepared: PreparedSet, frames, names
         fb = forward_backward(comp, log_b, beam=beam, min_log_fwd=min_log_fwd)
     except ConvergenceError:
         return UtteranceResult(-math.inf, x.shape[0], skipped=True)
-    gamma = fb.gamma
-    g_gamma = gamma if min_log_occ is None else np.where(gamma > math.exp(min_log_occ), gamma, 0.0)
-    sizes = [h.num_states for h in comp.hmms]
-    trans = fb.transition_counts(comp, sizes)
-    # pool composite states onto (model, state)
-    for q, hmm in enumerate(comp.hmms):
-        st = acc.models[hmm.name]
-        st.occurrences += 1
-        st.trans += trans[q]
-    names_arr = [h.name for h in comp.hmms]
-    by_model = {}
-    for s in range(comp.n_states):
-        key = (names_arr[comp.state_occ[s]], comp.state_local[s] - 2)
-        by_model.setdefault(key, []).append(s)
-    for (name, k), cols in by_model.items():
+    return _add_group_statistics(acc, prepared, [comp], [x], [fb], min_log_occ)[0]
+
+
+def _add_group_statistics(acc, prepared, comps, xs, fbs, min_log_occ):
+    """Add the forward-backward results of a group of utterances to `acc`.
+
+    The occupancies of every utterance are pooled onto the model set's
+    (model, state) pairs with one small product, stacked over the group,
+    and each pair's sums are then taken over all its frames of the group:
+    a handful of array operations per pair and group instead of per pair
+    and utterance.
+
+    Returns
+    -------
+    list of UtteranceResult
+        One per utterance (``skipped`` where `fbs` has None).
+    """
+    keys = prepared.state_keys
+    n_keys = len(keys)
+    results, occ_rows, w_rows, x_rows = [], [], [], []
+    trans_idx, trans_w = [], []
+    for comp, x, fb in zip(comps, xs, fbs):
+        if fb is None:
+            results.append(UtteranceResult(-math.inf, x.shape[0], skipped=True))
+            continue
+        pool = prepared.pooling(comp)                      # (S, K)
+        gamma = fb.gamma
+        g_gamma = gamma if min_log_occ is None else \
+            np.where(gamma > math.exp(min_log_occ), gamma, 0.0)
+        occ_rows.append(gamma @ pool)
+        w_rows.append(g_gamma @ pool)
+        x_rows.append(x)
+        it = comp.items
+        if it.arc.size:
+            trans_idx.append(prepared.trans_cells(comp))
+            trans_w.append(fb.arc_counts[it.arc])
+        for hmm in comp.hmms:
+            acc.models[hmm.name].occurrences += 1
+        for cells, counts in ((comp.init_cells, fb.init_counts),
+                              (comp.final_cells, fb.final_counts)):
+            for s_, q, i, j in cells:
+                acc.models[comp.hmms[q].name].trans[i, j] += counts[s_]
+        acc.log_prob += fb.log_prob
+        acc.n_frames += x.shape[0]
+        acc.n_utterances += 1
+        results.append(UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used))
+    if not x_rows:
+        return results
+    if trans_idx:
+        flat = np.bincount(np.concatenate(trans_idx), weights=np.concatenate(trans_w),
+                           minlength=prepared.trans_size)
+        for name, (start, n) in prepared.trans_layout.items():
+            acc.models[name].trans += flat[start:start + n * n].reshape(n, n)
+    occ, w_all, x_all = np.concatenate(occ_rows), np.concatenate(w_rows), np.concatenate(x_rows)
+    for key in range(n_keys):
+        name, k = keys[key]
         st = acc.models[name]
-        occ_col = gamma[:, cols].sum(axis=1)
-        w = g_gamma[:, cols].sum(axis=1)
-        st.occ[k] += occ_col.sum()
-        sel = np.flatnonzero(w > 0.0)
+        st.occ[k] += occ[:, key].sum()
+        sel = np.flatnonzero(w_all[:, key] > 0.0)
         if sel.size == 0:
             continue
-        wk = w[sel]
-        z = x[sel] - st.ref_mean[k]
+        wk = w_all[sel, key]
+        z = x_all[sel] - st.ref_mean[k]
         st.gauss_occ[k] += wk.sum()
         st.sum_x[k] += wk @ z
         if st.full:
             acc.add_outer(name, k, z * np.sqrt(wk)[:, None])
         else:
             st.sum_xx[k] += wk @ (z * z)
-    acc.log_prob += fb.log_prob
-    acc.n_frames += x.shape[0]
-    acc.n_utterances += 1
-    return UtteranceResult(fb.log_prob, x.shape[0], beam_used=fb.beam_used)
+    return results
 
 
 def collect(model_set, utterances, *, beam=None, min_log_fwd=MIN_LOG_FWD,
@@ -198,15 +277,46 @@ def collect(model_set, utterances, *, beam=None, min_log_fwd=MIN_LOG_FWD,
     """
     prepared = PreparedSet(model_set)
     acc = Accumulators.zeros(model_set)
+    group, n_frames = [], 0
+
+    def run_group():
+        # the group's frames scored in one product, its utterances through
+        # one padded forward-backward; statistics added in input order
+        xs = [np.asarray(frames, dtype=np.float64) for _, frames, _ in group]
+        bounds = np.cumsum([0] + [x.shape[0] for x in xs])
+        log_pdf = prepared.scorer.log_likelihoods(np.concatenate(xs))
+        comps = [prepared.composite(names) for _, _, names in group]
+        fbs = forward_backward_batch(
+            comps, [log_pdf[a:b, c.state_pdf] for a, b, c in zip(bounds[:-1], bounds[1:], comps)],
+            beam=beam, min_log_fwd=min_log_fwd)
+        results = _add_group_statistics(acc, prepared, comps, xs, fbs, min_log_occ)
+        for (key, _, _), res in zip(group, results):
+            if on_utterance is not None:
+                on_utterance(key, res)
+        group.clear()
+
     for key, frames, names in utterances:
         missing = [n for n in names if n not in model_set]
         if missing:
+            if group:
+                run_group()
             raise GaitkitError(f"{key}: label(s) {', '.join(sorted(set(missing)))} "
                                "have no model in the model set")
-        res = accumulate_utterance(acc, prepared, frames, names, beam=beam,
-                                   min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
-        if on_utterance is not None:
-            on_utterance(key, res)
+        if len(frames) == 0:
+            if group:
+                run_group()
+            res = accumulate_utterance(acc, prepared, frames, names, beam=beam,
+                                       min_log_fwd=min_log_fwd, min_log_occ=min_log_occ)
+            if on_utterance is not None:
+                on_utterance(key, res)
+            continue
+        group.append((key, frames, names))
+        n_frames += len(frames)
+        if n_frames >= GROUP_FRAMES:
+            run_group()
+            n_frames = 0
+    if group:
+        run_group()
     return acc.flush()
 
 
@@ -314,8 +424,8 @@ def _merged_accumulators(options, sess, ms):
     return acc
 
 
-def _collected(options, sess, ms):
-    """The E-step over the data files (:func:`collect`), with HERest's trace."""
+def _collected(options, sess, ms, e_step=None):
+    """The E-step over the data files (:func:`collect`, or `e_step`), with HERest's trace."""
     entries = data_files(options.scripts, options.data_files)
     if not entries:
         raise UsageError("HERest: no data files (-S or arguments)")
@@ -348,11 +458,25 @@ def _collected(options, sess, ms):
             warnings.warn(f"HERest: {entry.logical}: no path through the labels; "
                           "file skipped", GaitkitWarning, stacklevel=2)
 
+    if e_step is not None:
+        items = []
+        for entry in entries:
+            names = [lab.name for lab in labels.transcription(entry).labels]
+            missing = sorted({n for n in names if n not in ms})
+            if missing:
+                raise GaitkitError(f"HERest: {entry.logical}: label(s) {', '.join(missing)} "
+                                   "have no model")
+            items.append((entry.logical, entry.physical, names, entry.start, entry.end))
+        acc, results = e_step(ms, items, beam=options.beam, min_log_fwd=options.min_log_fwd,
+                              min_log_occ=-options.min_log_fwd)
+        for entry, res in zip(entries, results):
+            on_utterance(entry, res)
+        return acc
     return collect(ms, utterances(), beam=options.beam, min_log_fwd=options.min_log_fwd,
                    min_log_occ=-options.min_log_fwd, on_utterance=on_utterance)
 
 
-def run(options: HERestOptions, out=None) -> int:
+def run(options: HERestOptions, out=None, *, e_step=None) -> int:
     """Run HERest: embedded re-estimation of the model set (or one ``-p`` shard).
 
     Parameters
@@ -360,6 +484,13 @@ def run(options: HERestOptions, out=None) -> int:
     options : HERestOptions
     out : file, optional
         Where the trace goes (standard output).
+    e_step : callable, optional
+        ``e_step(model_set, items, beam=, min_log_fwd=, min_log_occ=)`` returning
+        ``(Accumulators, [UtteranceResult per item])``, where each item is
+        ``(logical, physical, model names, start, end)``: the E-step run
+        elsewhere (e.g. over fixed shards on a cluster,
+        :func:`gaitkit.train.shards.sharded_e_step`).  Default: :func:`collect`
+        over the list, in this process.
 
     Returns
     -------
@@ -403,7 +534,7 @@ def run(options: HERestOptions, out=None) -> int:
     if options.parallel == 0:
         acc = _merged_accumulators(options, sess, ms)
     else:
-        acc = _collected(options, sess, ms)
+        acc = _collected(options, sess, ms, e_step)
         if options.parallel is not None:
             target = os.path.join(out_dir or ".", f"HER{options.parallel}.acc")
             acc.save(target)

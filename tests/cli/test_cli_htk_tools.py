@@ -90,10 +90,13 @@ def test_hcompv_writes_the_flat_start_and_its_trace(train_dir, tmp_path):
 
 def _broken_take(tmp_path, frame, value):
     pf = read_param(TAKE)
-    data = pf.data.copy()
-    data[frame] = value
     path = tmp_path / f"broken_{frame}.htk"
-    write_param(path, data, pf.header.samp_period, pf.parm_kind)
+    header = write_param(path, pf.data, pf.header.samp_period, pf.parm_kind)
+    # the frame's bytes replaced on disk: write_param refuses NaN itself
+    raw = bytearray(path.read_bytes())
+    at = 12 + header.samp_size * frame
+    raw[at:at + header.samp_size] = np.full(pf.dim, value, ">f4").tobytes()
+    path.write_bytes(bytes(raw))
     return path
 
 
