@@ -102,3 +102,54 @@ def test_floor_reader_sees_the_table():
 ])
 def test_import_walker(source, expected):
     assert _gaitkit_imports(ast.parse(source)) == expected
+
+
+#: optional dependencies: the only modules a function may import, each
+#: with a comment (on its line or the line before) saying why
+OPTIONAL = ("matplotlib", "PIL", "numba", "dask", "distributed")
+#: gaitkit modules that exist only with an optional dependency
+OPTIONAL_GAITKIT = ("gaitkit.synth._kernels",)
+
+
+def _function_imports(path):
+    """``(line, module, commented)`` of every import inside a function of `path`."""
+    source = path.read_text(encoding="utf-8")
+    lines = source.splitlines()
+    out = []
+    for fn in ast.walk(ast.parse(source)):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        for node in ast.walk(fn):
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] if node.module != "gaitkit.synth" else \
+                    [f"gaitkit.synth.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            # the comment is on the line, or above it (over a ``try:`` or
+            # the imports of the same block)
+            k = node.lineno - 1
+            commented = "#" in lines[k]
+            j = k - 1
+            while not commented and j >= 0:
+                above = lines[j].strip()
+                commented = above.startswith("#")
+                if not (above == "try:" or above.startswith(("from ", "import "))):
+                    break
+                j -= 1
+            out.extend((node.lineno, name, commented) for name in names)
+    return out
+
+
+def test_functions_import_only_optional_dependencies_and_say_why():
+    wrong = []
+    for path in _sources():
+        for line, module, commented in _function_imports(path):
+            optional = module.split(".")[0] in OPTIONAL or module in OPTIONAL_GAITKIT
+            if not optional:
+                wrong.append(f"{path.relative_to(ROOT)}:{line}: {module} imported in a function")
+            elif not commented:
+                wrong.append(f"{path.relative_to(ROOT)}:{line}: {module}: say why it is "
+                             "imported here (a comment)")
+    assert wrong == []

@@ -19,6 +19,9 @@ from dataclasses import dataclass, field
 
 import click
 from click.core import ParameterSource
+# threadpoolctl limits only BLAS libraries already loaded, and numpy loads
+# OpenBLAS: imported here, so --threads holds whatever a command imports
+import numpy  # noqa: F401
 
 from gaitkit import blas
 from gaitkit.cli.errors import PrefixedErrors
@@ -69,10 +72,6 @@ def _set_log_level(settings):
 
 def _set_threads(settings):
     """Apply ``--threads`` (or ``GAITKIT_THREADS``, or 1) to the whole process."""
-    # threadpoolctl limits only BLAS libraries already loaded, and numpy
-    # loads OpenBLAS: import it here (not at the top: `gaitkit --help`
-    # stays fast) so the limit holds whatever the command imports later
-    import numpy  # noqa: F401
     threads = settings.get("threads")
     try:
         count = blas.use_threads(threads)

@@ -9,11 +9,25 @@ import json
 import sys
 
 import click
+from click.core import ParameterSource
 
 from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap import joints as J
 from gaitkit.mocap import synthetic
+from gaitkit.recipe.config import corpus_windows_setting, load_config
+from gaitkit.recipe.prepare import (
+    PrepareConfig,
+    collect_inputs,
+    prepare_corpus,
+    prepare_synthetic,
+)
+from gaitkit.recipe.prepare_stamp import (
+    check_corpus,
+    forget_record,
+    prepare_record,
+    write_record,
+)
 
 __all__ = ["prepare"]
 
@@ -130,11 +144,6 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     gaitkit prepare takes/ -o out/corpus --test-pattern '*_002'
     gaitkit prepare --synthetic --styles normal,proud --takes 3 -o out/corpus
     """
-    from gaitkit.recipe.prepare import PrepareConfig, collect_inputs, prepare_corpus, \
-        prepare_synthetic
-    from gaitkit.recipe.prepare_stamp import check_corpus, forget_record, prepare_record, \
-        write_record
-
     quiet = bool(ctx.obj and ctx.obj.get("quiet"))
     if config_path is not None:
         recipe = _recipe_defaults(ctx, config_path)
@@ -237,9 +246,7 @@ def _count(n, noun):
 
 def _recipe_defaults(ctx, config_path) -> dict:
     """Recipe settings for the options the command line left at their default."""
-    from click.core import ParameterSource
 
-    from gaitkit.recipe.config import corpus_windows_setting, load_config
 
     try:
         recipe = load_config(config_path)

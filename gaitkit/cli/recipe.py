@@ -15,7 +15,24 @@ import click
 from gaitkit.cli.options import cli_values, click_options
 from gaitkit.cli.progress import Progress
 from gaitkit.errors import UsageError
+from gaitkit.fileio import atomic_write
+from gaitkit.htk.label import read_lab
 from gaitkit.realtime.options import SETTINGS
+from gaitkit.recipe.cluster import open_engine
+from gaitkit.recipe.config import default_config, load_config, reconstructor_options
+from gaitkit.recipe.decode import decode_corpus
+from gaitkit.recipe.demo import run_demo
+from gaitkit.recipe.evaluate import (
+    DEFAULT_CONDITIONS,
+    QUICK_CONDITIONS,
+    format_table,
+    write_results,
+)
+from gaitkit.recipe.evaluate import evaluate as run
+from gaitkit.recipe.reconstruct import reconstruct_file
+from gaitkit.recipe.synthesise import synthesise_labels
+from gaitkit.recipe.train import train_models
+from gaitkit.recipe.view import output_format, view_reconstruction, write_test_views
 
 __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 
@@ -26,13 +43,11 @@ _config_option = click.option(
 
 def _recipe_default(section, key):
     """A recipe setting's default, as ``--help`` shows it (``[default: ...]``)."""
-    from gaitkit.recipe.config import default_config
     value = default_config()[section][key]
     return f"{value}, or the recipe file's {section}.{key}"
 
 
 def _config(config_path, **sections):
-    from gaitkit.recipe.config import load_config
     return load_config(config_path, overrides=sections)
 
 
@@ -151,9 +166,6 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
 
     Example: gaitkit train out/corpus -o out/models --workers 2
     """
-    from gaitkit.recipe.cluster import open_engine
-    from gaitkit.recipe.train import train_models
-
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
                                          "states": states, "herest_iterations": iterations})
     n = 3 + 2 * 2 + config["train"]["herest_iterations"]
@@ -213,8 +225,6 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
 
     Example: gaitkit decode out/models out/corpus --strategy fixed-lag --lag 4
     """
-    from gaitkit.recipe.decode import decode_corpus
-
     _check_order("decode", model_dir, corpus_dir)
     config = _config(config_path)
     d = config["decode"]
@@ -235,7 +245,6 @@ def decode(model_dir, corpus_dir, config_path, strategy, lag, mask, split, netwo
           + (f", per frame median {result['median_us']:.1f} us, p99 {result['p99_us']:.1f} us"
              if result["median_us"] is not None else ""))
     if json_path:
-        from gaitkit.fileio import atomic_write
         with atomic_write(json_path, "w") as f:
             json.dump(result, f, indent=1)
 
@@ -273,12 +282,9 @@ def synthesise(model_dir, out_base, label_file, steps, mode, past, current, futu
 
     Example: gaitkit synthesise out/models --steps LRLRLR -o out/walk
     """
-    from gaitkit.recipe.synthesise import synthesise_labels
-
     if (label_file is None) == (steps is None):
         raise click.UsageError("give exactly one of --labels FILE or --steps LRLR...")
     if label_file is not None:
-        from gaitkit.htk.label import read_lab
         labels = read_lab(label_file).labels
     else:
         labels = list(steps.replace(",", " ").split()) if " " in steps or "," in steps \
@@ -301,7 +307,6 @@ def _settings_config(config_path, settings, **sections):
 
 def _recipe_options(config):
     """The Reconstructor options of a recipe's [synthesis] and [decode]."""
-    from gaitkit.recipe.config import reconstructor_options
 
     d = config["decode"]
     if d["lag"] and d["strategy"] != "fixed-lag":
@@ -336,10 +341,7 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
 
     Example: gaitkit reconstruct models/ walk.bvh -o out/walk_full.bvh --future 2
     """
-    from gaitkit.recipe.reconstruct import reconstruct_file
-
     if view_path:
-        from gaitkit.recipe.view import output_format
         output_format(view_path)            # a bad extension fails before any work
     options = _recipe_options(_settings_config(config_path, settings))
     stats = reconstruct_file(model_dir, input_bvh, output_bvh, stats_path=stats_path,
@@ -352,7 +354,6 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
     if "decode" in stats:
         _echo(f"gaitkit reconstruct: {stats['decode']['summary']}")
     if view_path:
-        from gaitkit.recipe.view import view_reconstruction
         view_reconstruction(view_path, input_bvh, output_bvh, labels_path)
         _echo(f"gaitkit reconstruct: view -> {view_path}")
 
@@ -381,10 +382,6 @@ def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_
 
     Example: gaitkit evaluate out/models out/corpus --text out/results.txt
     """
-    from gaitkit.recipe.evaluate import DEFAULT_CONDITIONS, QUICK_CONDITIONS, format_table, \
-        write_results
-    from gaitkit.recipe.evaluate import evaluate as run
-
     _check_order("evaluate", model_dir, corpus_dir)
     config = _config(config_path)
     e = config["evaluate"]
@@ -402,7 +399,6 @@ def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_
     write_results(result, json_path, text_path)
     _echo(format_table(result).rstrip())
     if n_views:
-        from gaitkit.recipe.view import write_test_views
         views = write_test_views(view_dir, corpus_dir, model_dir, n_views, options=base)
         _echo(f"views: {len(views)} page(s) in {view_dir}")
 
@@ -433,8 +429,6 @@ def demo(out_dir, config_path, styles, takes, seed, seconds, no_plots, n_views, 
 
     Example: gaitkit demo out/demo --takes 3 --future 2
     """
-    from gaitkit.recipe.demo import run_demo
-
     config = _settings_config(config_path, settings, synthetic={
         "styles": [s.strip() for s in styles.split(",") if s.strip()] if styles else None,
         "takes": takes, "seed": seed, "seconds": seconds})

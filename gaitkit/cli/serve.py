@@ -9,6 +9,12 @@ import click
 
 from gaitkit.cli.options import cli_values, click_options
 from gaitkit.errors import UsageError
+from gaitkit.fileio import atomic_write
+from gaitkit.realtime import server as serving
+from gaitkit.realtime.options import ReconstructorOptions
+from gaitkit.realtime.protocol import ServerConfig
+from gaitkit.realtime.replay import replay_file, write_outputs
+from gaitkit.realtime.udp import parse_host_port
 
 __all__ = ["serve", "replay"]
 
@@ -16,7 +22,6 @@ __all__ = ["serve", "replay"]
 def _host_port(ctx, param, value):
     if value is None:
         return None
-    from gaitkit.realtime.udp import parse_host_port
     try:
         return parse_host_port(value)
     except UsageError as exc:
@@ -25,7 +30,6 @@ def _host_port(ctx, param, value):
 
 def _limits(f):
     """The server's limits as options (ServerConfig's fields and defaults)."""
-    from gaitkit.realtime.protocol import ServerConfig
     d = ServerConfig()
     for opt in reversed([
         click.option("--max-streams", type=click.IntRange(1, 1024), default=d.max_streams,
@@ -97,9 +101,6 @@ def serve(model_dir, host, port, send_to, max_streams, eviction, idle_seconds, r
 
     Example: gaitkit serve models/ --port 9000 --future 2
     """
-    from gaitkit.realtime import server as serving
-    from gaitkit.realtime.options import ReconstructorOptions
-
     try:
         options = ReconstructorOptions().changed(**cli_values(settings))
         config = serving.ServerConfig(max_streams=max_streams, eviction=eviction,
@@ -176,9 +177,6 @@ def replay(take, to, listen, fast, window, stream_id, columns, manifest, timeout
 
     Example: gaitkit replay walk.bvh --to 127.0.0.1:9000 --manifest out/corpus --fast
     """
-    from gaitkit.fileio import atomic_write
-    from gaitkit.realtime.replay import replay_file, write_outputs
-
     if stream_id is not None and stream_id.lstrip("-").isdigit():
         stream_id = int(stream_id)
     result = replay_file(take, to, listen=listen, fast=fast, window=window,

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from gaitkit.recipe.view import DEFAULT_MAX_FRAMES
+from gaitkit.recipe.view import DEFAULT_MAX_FRAMES, parse_frame_range, view_files
 
 __all__ = ["view"]
 
@@ -53,8 +53,6 @@ def view(bvh_files, out_path, overlay, azimuth, elevation, frame_range, fps, hig
 
     Example: gaitkit view walk.bvh walk_full.bvh -o walk.html --labels walk_full.lab
     """
-    from gaitkit.recipe.view import parse_frame_range, view_files
-
     scene = view_files(list(bvh_files), out_path, labels=list(label_files),
                        names=list(names) or None, overlay=overlay, azimuth=azimuth,
                        elevation=elevation, frames=parse_frame_range(frame_range), fps=fps,

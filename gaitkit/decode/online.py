@@ -47,9 +47,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gaitkit.errors import GaitkitError
+from gaitkit.decode import network as netmod
 from gaitkit.decode.network import WITHIN, RecognitionNetwork
 from gaitkit.decode.viterbi import StateScorer
+from gaitkit.errors import GaitkitError
 
 __all__ = ["OnlineDecoder", "FrameDecision", "STRATEGIES"]
 
@@ -180,7 +181,6 @@ class OnlineDecoder:
     ...     d = dec.push(frame)          # None for the first `lag` frames
     >>> tail = dec.flush()               # the last `lag` decisions
     """
-
     def __init__(self, network: RecognitionNetwork, dims=None, strategy: str = "viterbi",
                  lag: int = 0, durations=None, resync=None):
         if strategy not in STRATEGIES:
@@ -371,7 +371,6 @@ class OnlineDecoder:
         first : str, optional
             ``"alternating"`` only: the model the stream starts with.
         """
-        from gaitkit.decode import network as netmod
         if network == "alternating":
             net = netmod.alternating(model_set, names, first=first)
         elif network == "free-loop":

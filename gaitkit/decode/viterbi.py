@@ -19,9 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import logsumexp
 
+from gaitkit.decode.network import (
+    MODEL_BOUNDARY,
+    WORD_BOUNDARY,
+    RecognitionNetwork,
+    linear,
+)
 from gaitkit.errors import ConvergenceError, GaitkitError
 from gaitkit.hmm.gaussian import GaussianBank
-from gaitkit.decode.network import MODEL_BOUNDARY, WORD_BOUNDARY, RecognitionNetwork
+from gaitkit.htk.label import AuxLabel, Label
 
 __all__ = ["StateScorer", "Alignment", "Segment", "viterbi", "decode", "align",
            "transcription_labels"]
@@ -55,7 +61,6 @@ class StateScorer:
     n_dims : int
         Observed dimensions.
     """
-
     def __init__(self, pdfs, stream_widths, dims=None, arithmetic="float64"):
         if arithmetic not in ("float64", "htk"):
             raise GaitkitError(f"unknown arithmetic {arithmetic!r} (float64 or htk)")
@@ -454,7 +459,6 @@ def decode(network: RecognitionNetwork, frames, *, beam: float | None = None,
 
 def align(words, dictionary, model_set, frames, *, beam=None) -> Alignment:
     """Forced alignment of `frames` to the word sequence `words`."""
-    from gaitkit.decode.network import linear
     return decode(linear(words, dictionary, model_set), frames, beam=beam)
 
 
@@ -486,8 +490,6 @@ def transcription_labels(alignment: Alignment, samp_period: int, *, states: bool
     -------
     list of gaitkit.htk.label.Label
     """
-    from gaitkit.htk.label import AuxLabel, Label
-
     P = int(samp_period)
 
     def frames_of(s, e):

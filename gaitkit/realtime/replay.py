@@ -37,8 +37,17 @@ import numpy as np
 from gaitkit.corpus.columns import parse_column
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import UsageError
-from gaitkit.realtime.osc import (OSCFormatError, decode_packet, encode_message, iter_messages,
-                                  osc_string)
+from gaitkit.fileio import atomic_write
+from gaitkit.htk.param import read_param
+from gaitkit.mocap.bvh import read_bvh
+from gaitkit.mocap.features import extract_features, make_spec, resample
+from gaitkit.realtime.osc import (
+    OSCFormatError,
+    decode_packet,
+    encode_message,
+    iter_messages,
+    osc_string,
+)
 
 __all__ = [
     "Take",
@@ -65,7 +74,6 @@ class Take:
         Frames per second.
     name : str
     """
-
     frames: np.ndarray
     frame_rate: float
     name: str = ""
@@ -95,8 +103,6 @@ def bvh_input_frames(motion, input_names, spec=None) -> np.ndarray:
     UsageError
         For a name that is not a feature column of this skeleton.
     """
-    from gaitkit.mocap.features import extract_features, make_spec
-
     names = list(input_names)
     if spec is not None:
         features = extract_features(motion, spec)
@@ -184,9 +190,6 @@ def load_take(path, *, input_names=None, frame_rate=None, columns=None, spec=Non
     path = os.fspath(path)
     name = os.path.basename(path)
     if path.lower().endswith(".bvh"):
-        from gaitkit.mocap.bvh import read_bvh
-        from gaitkit.mocap.features import resample
-
         if not input_names:
             raise UsageError("a BVH take needs the server's input dimension names")
         motion = read_bvh(path)
@@ -196,7 +199,6 @@ def load_take(path, *, input_names=None, frame_rate=None, columns=None, spec=Non
             motion = resample(motion, frame_rate)
         return Take(bvh_input_frames(motion, input_names, spec),
                     float(frame_rate) if frame_rate else motion.fps, name)
-    from gaitkit.htk.param import read_param
 
     param = read_param(path)
     data = np.asarray(param.data, dtype=np.float64)
@@ -294,7 +296,6 @@ class LatencyReport:
     duplicates : int
         Output frames received twice or with an index out of range.
     """
-
     name: str
     frame_rate: float
     fast: bool
@@ -646,7 +647,6 @@ def replay_file(path, to, *, listen=("127.0.0.1", 0), fast: bool = False, window
 
 def write_outputs(path, result: LatencyReport) -> None:
     """The received output frames as text lines ``index label state v1 ... vK``."""
-    from gaitkit.fileio import atomic_write
 
     with atomic_write(path, "w") as f:
         for index in np.flatnonzero(np.isfinite(result.received_at)):

@@ -22,15 +22,29 @@ import time
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError
 from gaitkit.fileio import atomic_write, read_text_or_none
-from gaitkit.recipe.config import config_digest, load_config, reconstructor_options
+from gaitkit.recipe.config import (
+    config_digest,
+    corpus_windows_setting,
+    load_config,
+    reconstructor_options,
+)
+from gaitkit.recipe.evaluate import (
+    QUICK_CONDITIONS,
+    evaluate,
+    format_table,
+    write_results,
+)
+from gaitkit.recipe.plots import demo_plots
+from gaitkit.recipe.prepare import PrepareConfig, prepare_synthetic
+from gaitkit.recipe.reconstruct import reconstruct_file
+from gaitkit.recipe.train import train_models
+from gaitkit.recipe.view import write_test_views
 
 __all__ = ["run_demo", "prepare_config"]
 
 
 def prepare_config(config, **extra):
     """The :class:`~gaitkit.recipe.prepare.PrepareConfig` of a recipe's ``[corpus]``."""
-    from gaitkit.recipe.config import corpus_windows_setting
-    from gaitkit.recipe.prepare import PrepareConfig
 
     c = config["corpus"]
     as_tuple = (lambda v: tuple(v) if v else None)
@@ -50,10 +64,6 @@ def run_demo(out_dir, config=None, *, plots=True, views=1, progress=None) -> dic
 
     `views` test takes get an animated page (:mod:`gaitkit.recipe.view`,
     no matplotlib needed) in ``views/``, beside ``plots/``."""
-    from gaitkit.recipe.evaluate import QUICK_CONDITIONS, evaluate, format_table, write_results
-    from gaitkit.recipe.prepare import prepare_synthetic
-    from gaitkit.recipe.reconstruct import reconstruct_file
-    from gaitkit.recipe.train import train_models
 
     config = config or load_config()
     out_dir = os.fspath(out_dir)
@@ -115,20 +125,15 @@ def run_demo(out_dir, config=None, *, plots=True, views=1, progress=None) -> dic
     plot_paths, plot_note = [], ""
     if plots:
         try:
-            from gaitkit.recipe.plots import demo_plots
-        except ImportError as exc:                       # matplotlib missing
-            plot_note = f"plots skipped: {exc} (pip install 'gaitkit[plots]')"
-        else:
-            try:
-                plot_paths = demo_plots(os.path.join(out_dir, "plots"), corpus, models,
-                                        options=options)
-            except GaitkitError as exc:
-                if "matplotlib" not in str(exc):
-                    raise
-                plot_note = f"plots skipped: {exc}"
+            plot_paths = demo_plots(os.path.join(out_dir, "plots"), corpus, models,
+                                    options=options)
+        except GaitkitError as exc:
+            # the plots module imports matplotlib (an optional extra) when it draws
+            if "matplotlib" not in str(exc):
+                raise
+            plot_note = f"plots skipped: {exc}"
     view_paths = []
     if views:
-        from gaitkit.recipe.view import write_test_views
         view_paths = write_test_views(os.path.join(out_dir, "views"), corpus, models, views,
                                       options=options)
     timings["plots"] = time.perf_counter() - t0

@@ -21,6 +21,12 @@ from gaitkit.corpus.columns import column_unit, rotation_joints, split_column
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.fileio import atomic_write
+from gaitkit.mocap import features as F
+from gaitkit.mocap.skeleton import forward_kinematics
+from gaitkit.realtime.reconstructor import Reconstructor
+from gaitkit.recipe.baselines import RidgeRegression
+from gaitkit.recipe.evaluate import load_takes
+from gaitkit.recipe.metrics import geodesic_angle
 
 __all__ = ["plot_trajectories", "plot_states", "plot_joint_errors", "plot_stick_strip",
            "demo_plots", "DEMO_FILES"]
@@ -38,6 +44,7 @@ _RECON, _RECON_LEFT = "#D62728", "#F2A09A"
 
 def _figure(width, height):
     """A Figure on an Agg canvas, without touching pyplot's global state."""
+    # matplotlib is an optional extra (gaitkit[plots]), imported when a plot is drawn
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -52,7 +59,7 @@ def _figure(width, height):
 def _save(fig, path):
     """Render and write atomically as a 256-colour PNG (a third of the RGBA
     size, no visible loss for line art; Pillow comes with matplotlib)."""
-    from PIL import Image
+    from PIL import Image          # with matplotlib, an optional extra
 
     path = os.fspath(path)
     fig.canvas.draw()
@@ -189,7 +196,7 @@ def plot_trajectories(path, real, reconstructed, names, frame_rate, *, inputs=No
                             hspace=0.8 / (cell_h - 0.8), wspace=0.7 / (4.0 - 0.7))
     t = np.arange(n_frames) / rate
     shared = None
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D          # optional extra, as in _figure
     for g, (key, cols) in enumerate(groups.items()):
         r, c = divmod(g, n_cols)
         ax = fig.add_subplot(grid[r + has_in, c], sharex=shared)
@@ -379,7 +386,7 @@ def plot_states(path, labels, states, frame_rate, *, reference=None, title=None)
     ax.set_xlim(0, n_frames / rate)
     ax.grid(True, axis="x", lw=0.4, alpha=0.5)
     ax.tick_params(labelsize=9.5)
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch          # optional extra, as in _figure
     used = [n for n in colours if n]
     fig.legend([Patch(color=colours[n]) for n in used], [f"step {n}" for n in used],
                loc="lower right", bbox_to_anchor=(0.99, 0.0), ncol=len(used), fontsize=9.5,
@@ -655,6 +662,7 @@ def plot_stick_strip(path, parents, real_positions, recon_positions, frames, *, 
     row_h = fig_w * height / strip_w * 1.08
     fig = _figure(fig_w, (2 if two else 1) * row_h + 0.9 + 0.35)
     axes = [fig.add_subplot(2, 1, k + 1) for k in range(2)] if two else [fig.add_subplot()]
+    # matplotlib is an optional extra, as in _figure
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
@@ -759,13 +767,6 @@ def demo_plots(out_dir, corpus_dir, model_dir, *, take=None, options=None) -> li
     list of str
         The four paths, in :data:`DEMO_FILES` order.
     """
-    from gaitkit.mocap import features as F
-    from gaitkit.mocap.skeleton import forward_kinematics
-    from gaitkit.realtime.reconstructor import Reconstructor
-    from gaitkit.recipe.baselines import RidgeRegression
-    from gaitkit.recipe.evaluate import load_takes
-    from gaitkit.recipe.metrics import geodesic_angle
-
     _figure(1, 1)            # fail early, before any work, without matplotlib
     options = dict(options or {})
     rec = Reconstructor.from_model_dir(model_dir, **options)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-
 import warnings
 
 import numpy as np
@@ -21,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from gaitkit.corpus.columns import rotation_joints
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.fileio import atomic_write
+from gaitkit.htk.label import Label, Transcription, write_lab
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
 from gaitkit.mocap.skeleton import Pose
@@ -188,7 +188,6 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
              "decode": decode_summary(result.labels, result.states, rec.frame_rate,
                                       rec.step_frames, os.path.basename(os.fspath(input_bvh)))}
     if labels_path is not None:
-        from gaitkit.htk.label import Label, Transcription, write_lab
         samp = rec.manifest.samp_period
         labs, start = [], 0
         for t in range(1, len(result.labels) + 1):

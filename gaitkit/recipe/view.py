@@ -1095,7 +1095,7 @@ def _writer(fmt, fps):
     pipes the RGBA bytes to ffmpeg (H.264, yuv420p for every player).
     """
     from matplotlib.animation import FFMpegWriter, PillowWriter   # optional extra
-    from PIL import Image
+    from PIL import Image                                         # with matplotlib
 
     class Pillow(PillowWriter):
         def add_rgba(self, rgba):

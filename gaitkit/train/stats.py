@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gaitkit.errors import GaitkitError, HTKFormatError
+from gaitkit.errors import GaitkitError, HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
 
 __all__ = ["ModelStats", "Accumulators", "parse_update_flags", "UPDATE_FLAGS"]
@@ -36,7 +36,6 @@ def parse_update_flags(text: str, tool: str = "gaitkit") -> frozenset:
     UsageError
         An unknown or repeated letter, or an empty string.
     """
-    from gaitkit.errors import UsageError
     letters = list(text)
     if not letters:
         raise UsageError(f"{tool}: -u needs at least one of t m v w")
