@@ -108,7 +108,8 @@ def test_evaluate_names_each_row_on_its_own_line(tiny):
     res = run("evaluate", tiny.models, tiny.corpus, "--quick")
     assert res.exit_code == 0, res.output
     lines = [line for line in res.stderr.splitlines() if line.startswith("evaluating: ")]
-    assert lines[0].startswith("evaluating: mapping P20 C1 F0 (paper) (0%")
+    assert lines[0].startswith("evaluating: recipe defaults (0%")
+    assert any(line.startswith("evaluating: mapping P20 C1 F0 (paper) (") for line in lines)
     assert any(line.startswith("evaluating: GMR baseline, 5 frames stacked (") for line in lines)
     # nothing glued onto a progress line, and the table on stdout starts clean
     assert not any("evaluating" in line[1:] for line in res.stderr.splitlines())
