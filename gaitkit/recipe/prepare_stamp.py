@@ -96,9 +96,11 @@ def _complete(out_dir) -> bool:
     """Whether the corpus' manifest and every parameter file it lists exist."""
     try:
         manifest = Manifest.of_corpus(out_dir)
+        for take in manifest.takes:
+            manifest.param_path(out_dir, take)      # raises for a missing file
     except (GaitkitError, OSError, ValueError):
         return False
-    return all(os.path.isfile(manifest.param_path(out_dir, t)) for t in manifest.takes)
+    return True
 
 
 def _flat(settings: dict) -> dict:

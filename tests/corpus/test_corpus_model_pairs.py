@@ -76,7 +76,7 @@ def test_a_corpus_prepared_without_the_settings_is_refused(tiny, default_corpus)
         == [t.name for t in model.takes_of("test")]
     message = (f"this model ({tiny.models}) was trained on a corpus with {model.vec_size} "
                f"dimensions ({model.n_static} statics, USER_D_A)")
-    res = gaitkit_error(run("evaluate", default_corpus, tiny.models, "--quick"), message,
+    res = gaitkit_error(run("evaluate", tiny.models, default_corpus, "--quick"), message,
                         f"the corpus {default_corpus} has {corpus.vec_size} dimensions")
     assert "feature columns" in res.stderr
     gaitkit_error(run("decode", tiny.models, default_corpus), message)
@@ -112,7 +112,7 @@ def test_decode_decodes_the_corpus_own_split(tiny, corpus_001):
 
 def test_swapped_folders_get_a_hint(tiny):
     hint = "it is a prepared corpus: are the corpus and model folder arguments swapped?"
-    gaitkit_error(run("evaluate", tiny.models, tiny.corpus, "--quick"),
+    gaitkit_error(run("evaluate", tiny.corpus, tiny.models, "--quick"),
                   f"{tiny.corpus} is not a gaitkit model folder: hmmdefs is missing", hint)
     gaitkit_error(run("decode", tiny.corpus, tiny.models), hint)
     gaitkit_error(run("synthesise", tiny.corpus, "--steps", "LR", "-o", "x"), hint)
@@ -149,7 +149,7 @@ def test_an_incomplete_corpus_names_the_take(tiny, tmp_path):
     (corpus / "param" / "walk_proud_002.htk").unlink()
     message = (f"{corpus}: the parameter file param/walk_proud_002.htk of take walk_proud_002 "
                f"is missing: the corpus folder is incomplete")
-    gaitkit_error(run("evaluate", corpus, tiny.models, "--quick"), message)
+    gaitkit_error(run("evaluate", tiny.models, corpus, "--quick"), message)
     gaitkit_error(run("decode", tiny.models, corpus), message)
 
 

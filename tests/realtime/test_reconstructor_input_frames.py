@@ -32,8 +32,8 @@ def rec(tiny):
 
 
 def _crop(tiny, name):
-    entry = next(f for f in tiny.manifest["files"] if f["name"] == name)
-    return entry["crop_start"], entry["crop_end"], entry["bvh_frames"]
+    entry = tiny.manifest.take(name)
+    return entry.crop_start, entry.crop_end, entry.bvh_frames
 
 
 def test_input_frames_are_the_corpus_inputs(tiny, rec):

@@ -62,7 +62,7 @@ def test_the_deprecated_mlpg_alias_is_hidden_and_still_works(monkeypatch, tmp_pa
         return {"timing": {"frames": 0, "median_us": 0, "p99_us": 0, "replay_fps": 0,
                            "realtime_factor": 0}, "delay_frames": 0}
 
-    monkeypatch.setattr("gaitkit.recipe.reconstruct.reconstruct_file", fake)
+    monkeypatch.setattr("gaitkit.cli.recipe.reconstruct_file", fake)
     (tmp_path / "m").mkdir()
     (tmp_path / "in.bvh").write_text("")
     result = CliRunner().invoke(reconstruct, [str(tmp_path / "m"), str(tmp_path / "in.bvh"),

@@ -1,5 +1,6 @@
 """The mapping's shrinkage chosen by leave-one-take-out (gaitkit.recipe.tune),
 on the tiny synthetic corpus of tiny_recipe.py (generated with its fixed seed)."""
+import dataclasses
 import json
 import warnings
 
@@ -27,7 +28,7 @@ def tuned(tiny):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GaitkitWarning)
         return choose_shrinkage(model_set, manifest, tiny.corpus, grid=(0.0, 1.0, 100.0),
-                                train_mean=stats["mean"]), manifest
+                                train_mean=stats.mean), manifest
 
 
 def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
@@ -36,7 +37,7 @@ def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
     best = result["table"][int(np.argmin(errors))]
     assert result["shrinkage"] == best["shrinkage"]
     assert result["error_deg"] == pytest.approx(min(errors), rel=1e-12)
-    n_train = sum(f["split"] == "train" for f in manifest["files"])
+    n_train = len(manifest.takes_of("train"))
     assert all(len(row["per_take"]) == n_train for row in result["table"])
     # statics alone and with their causal differences; no delay unless asked for
     assert {row["input_deltas"] for row in result["table"]} == {False, "causal"}
@@ -53,7 +54,8 @@ def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
     table = json.loads((tiny.models / "tuning.json").read_text())
     assert manifest["tuning"]["shrinkage"] == table["shrinkage"]
     model_set, manifest, stats = load_model_dir(tiny.models)
-    rec = Reconstructor(model_set, manifest, train_mean=stats["mean"])
+    assert manifest.extra["tuning"]["shrinkage"] == table["shrinkage"]
+    rec = Reconstructor(model_set, manifest, train_mean=stats.mean)
     assert rec.shrinkage == table["shrinkage"] and rec.options["shrinkage"] < 0
     # --shrinkage stays an override
     assert Reconstructor(model_set, manifest, shrinkage=0.5).shrinkage == 0.5
@@ -71,7 +73,7 @@ def test_fold_models_leave_the_take_out(tiny):
 
 def test_one_training_take_is_an_error(tiny):
     model_set, manifest, _ = load_model_dir(tiny.models)
-    one = dict(manifest, files=[f for f in manifest["files"] if f["split"] == "train"][:1])
+    one = dataclasses.replace(manifest, takes=manifest.takes_of("train")[:1])
     with pytest.raises(UsageError, match="needs two training takes"):
         choose_shrinkage(model_set, one, tiny.corpus)
 
