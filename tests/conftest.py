@@ -9,6 +9,10 @@ from pathlib import Path
 
 import pytest
 
+from gaitkit.htk.hmmlist import read_hmm_list
+from gaitkit.htk.label import find_labels, read_mlf
+from gaitkit.htk.mmf import read_mmf
+
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "tests" / "fixtures"
 SHARED = ROOT.parent / "shared"
@@ -36,3 +40,17 @@ def bandai_dir() -> Path:
     if not BANDAI.is_dir():
         pytest.skip("../shared/data/bandai-walk is not present")
     return BANDAI
+
+@pytest.fixture(scope="session")
+def diag_chain(fixtures_dir):
+    """The diagonal training chain's hmm0 and its 25 training takes, as
+    ``(model_set, [(key, path, label names)...])``: HERest's E-step input."""
+    train = fixtures_dir / "train"
+    ms = read_mmf([train / "diag" / "hmm0" / "hmmdefs"],
+                  hmm_list=read_hmm_list(train / "lists" / "models.list"))
+    mlf = read_mlf(train / "labels" / "steps.mlf")
+    entries = []
+    for path in sorted((train / "param" / "USER_D_A").glob("*.htk")):
+        names = [lab.name for lab in find_labels(str(path), mlfs=[mlf]).labels]
+        entries.append((str(path), str(path), names))
+    return ms, entries

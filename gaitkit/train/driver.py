@@ -12,6 +12,8 @@ import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.htk.args import ToolOptions, flag, positional, switch
 from gaitkit.htk.macrofiles import MacroFiles
@@ -215,3 +217,38 @@ def say_regularised(sess, regularised):
     for where, ridge in regularised:
         sess.say(f" {where}: covariance regularised to stay positive definite when written "
                  f"(lambda = {ridge:g})")
+
+
+def record_iteration(result, it, new_p, used, old_p, epsilon, say) -> bool:
+    """HRest's line for iteration `it`, and its stopping test.
+
+    The change is taken in single precision, as HTK keeps the average, so
+    the iteration HRest stops at is HTK's.
+
+    Parameters
+    ----------
+    result
+        Gets ``changes``, ``avg_log_probs`` and ``n_used`` appended/set.
+    new_p, old_p : float or None
+        This and the previous iteration's average log probability per frame.
+    used : int
+        Segments used.
+    say : callable(str)
+
+    Returns
+    -------
+    bool
+        Whether the change fell below `epsilon`.
+    """
+    line = f"Ave LogProb at iter {it} = {new_p:10.5f} using {used} examples"
+    converged = False
+    if old_p is not None:
+        delta = float(np.float32(np.float32(new_p) - np.float32(old_p)))
+        result.changes.append(delta)
+        converged = abs(delta) < epsilon
+        line += f"  change = {delta:10.5f}"
+    say(line)
+    result.avg_log_probs.append(new_p)
+    result.n_used = used
+    return converged
+

@@ -20,7 +20,8 @@ from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.htk.args import switch
 from gaitkit.htk.mmf import write_mmf
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, say_regularised, start_prototype_run, update_flags_switch
+    load_segments, model_summary, record_iteration, say_regularised, start_prototype_run, \
+    update_flags_switch
 from gaitkit.train.forward_backward import (Composite, FBResult, GaussianScorer,
                                             forward_backward, forward_backward_batch)
 from gaitkit.train.mixture import rest_mixtures
@@ -201,16 +202,7 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
                                var_floor=var_floor, renormalise=True, tool=tool)
         result.regularised += rep.regularised
         new_p = float(np.float32(total32 / np.float32(used)))
-        line = f"Ave LogProb at iter {it} = {new_p:10.5f} using {used} examples"
-        converged = False
-        if old_p is not None:
-            delta = float(np.float32(np.float32(new_p) - np.float32(old_p)))
-            result.changes.append(delta)
-            converged = abs(delta) < epsilon
-            line += f"  change = {delta:10.5f}"
-        say(line)
-        result.avg_log_probs.append(new_p)
-        result.n_used = used
+        converged = record_iteration(result, it, new_p, used, old_p, epsilon, say)
         old_p = new_p
         if converged or it >= max_iter:
             break

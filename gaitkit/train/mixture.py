@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError, GaitkitWarning
+from gaitkit.train.driver import record_iteration
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.update import UpdateReport, update_gaussian, update_transitions
 from gaitkit.train.utterance import UtteranceResult
@@ -512,15 +513,7 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
                     mix.weight = float(value)
         result.regularised += report.regularised
         new_p = float(np.float32(total / used))
-        line = f"Ave LogProb at iter {it} = {new_p:10.5f} using {used} examples"
-        if old_p is not None:
-            delta = float(np.float32(np.float32(new_p) - np.float32(old_p)))
-            result.changes.append(delta)
-            converged = abs(delta) < epsilon
-            line += f"  change = {delta:10.5f}"
-        say(line)
-        result.avg_log_probs.append(new_p)
-        result.n_used = used
+        converged = record_iteration(result, it, new_p, used, old_p, epsilon, say)
         old_p = new_p
         if converged or it >= max_iter:
             break

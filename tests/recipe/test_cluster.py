@@ -15,9 +15,6 @@ import time
 import pytest
 
 from gaitkit.errors import GaitkitError, UsageError
-from gaitkit.htk.hmmlist import read_hmm_list
-from gaitkit.htk.label import find_labels, read_mlf
-from gaitkit.htk.mmf import read_mmf
 from gaitkit.recipe.cluster import DaskEngine, InProcessEngine, open_engine
 from gaitkit.train.shards import collect_sharded, load_frames, utterances_of
 
@@ -28,16 +25,8 @@ SHARD = 700     # frames: the 25 fixture takes (4890 frames) in 7 shards
 
 
 @pytest.fixture(scope="module")
-def chain(fixtures_dir):
-    train = fixtures_dir / "train"
-    ms = read_mmf([train / "diag" / "hmm0" / "hmmdefs"],
-                  hmm_list=read_hmm_list(train / "lists" / "models.list"))
-    mlf = read_mlf(train / "labels" / "steps.mlf")
-    entries = []
-    for path in sorted((train / "param" / "USER_D_A").glob("*.htk")):
-        names = [lab.name for lab in find_labels(str(path), mlfs=[mlf]).labels]
-        entries.append((str(path), str(path), names))
-    return ms, entries
+def chain(diag_chain):
+    return diag_chain
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gaitkit.errors import GaitkitError, HTKFormatError
-from gaitkit.htk.hmmlist import read_hmm_list
-from gaitkit.htk.label import find_labels, read_mlf
-from gaitkit.htk.mmf import read_mmf
 from gaitkit.recipe.cluster import InProcessEngine
 from gaitkit.train.herest import collect
 from gaitkit.train.shards import (Utterance, collect_shard, collect_sharded, load_frames,
@@ -17,17 +14,8 @@ from gaitkit.train.shards import (Utterance, collect_shard, collect_sharded, loa
 
 
 @pytest.fixture(scope="module")
-def chain(fixtures_dir):
-    """The diagonal training chain's hmm0 and its 25 training takes."""
-    train = fixtures_dir / "train"
-    ms = read_mmf([train / "diag" / "hmm0" / "hmmdefs"],
-                  hmm_list=read_hmm_list(train / "lists" / "models.list"))
-    mlf = read_mlf(train / "labels" / "steps.mlf")
-    entries = []
-    for path in sorted((train / "param" / "USER_D_A").glob("*.htk")):
-        names = [lab.name for lab in find_labels(str(path), mlfs=[mlf]).labels]
-        entries.append((str(path), str(path), names))
-    return ms, entries
+def chain(diag_chain):
+    return diag_chain
 
 
 def _same(a, b):
