@@ -31,7 +31,8 @@ import numpy as np
 from gaitkit.errors import ConvergenceError, GaitkitError, GaitkitWarning
 from gaitkit.train.driver import record_iteration
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
-from gaitkit.train.update import UpdateReport, update_gaussian, update_transitions
+from gaitkit.train.update import UpdateReport, update_gaussian, update_transitions, \
+    updatable_models
 from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["MixturePreparedSet", "MixtureStats", "MixtureAccumulators",
@@ -374,15 +375,7 @@ def update_mixtures(model_set, acc, *, flags=frozenset("tmvw"), min_examples=3,
     UpdateReport
     """
     report = UpdateReport()
-    updatable = []
-    for hmm in model_set:
-        st = acc.models.get(hmm.name)
-        if st is None:
-            continue
-        if st.occurrences < min_examples or st.occurrences == 0:
-            report.copied.append((hmm.name, st.occurrences))
-            continue
-        updatable.append((hmm, st))
+    updatable = updatable_models(model_set, acc, min_examples, report)
     if "t" in flags:
         update_transitions(updatable, renormalise=False, report=report, tool=tool,
                            stacklevel=3)

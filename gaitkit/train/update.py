@@ -26,7 +26,7 @@ import numpy as np
 from gaitkit.errors import GaitkitWarning
 from gaitkit.train.covariance import invert_covariance, regularised_message
 
-__all__ = ["UpdateReport", "update_model_set", "update_gaussian", "update_transitions",
+__all__ = ["UpdateReport", "update_model_set", "updatable_models", "update_gaussian", "update_transitions",
            "invert_covariance"]
 
 
@@ -60,6 +60,25 @@ def _floor_of(var_floor, n):
     return np.broadcast_to(f, (n,)) if f.ndim == 0 else f
 
 
+
+def updatable_models(model_set, acc, min_examples, report):
+    """The ``(hmm, stats)`` of every model seen at least `min_examples` times.
+
+    The others are recorded in ``report.copied`` with their count: HERest's
+    "copied: only N egs" (a model never seen is never updated).
+    """
+    updatable = []
+    for hmm in model_set:
+        st = acc.models.get(hmm.name)
+        if st is None:
+            continue
+        if st.occurrences < min_examples or st.occurrences == 0:
+            report.copied.append((hmm.name, st.occurrences))
+            continue
+        updatable.append((hmm, st))
+    return updatable
+
+
 def update_model_set(model_set, acc, *, flags=frozenset("tmv"), min_examples=0,
                      var_floor=None, renormalise=False, tool="gaitkit") -> UpdateReport:
     """Update `model_set` in place from `acc` (an :class:`Accumulators`).
@@ -86,16 +105,7 @@ def update_model_set(model_set, acc, *, flags=frozenset("tmv"), min_examples=0,
     report = UpdateReport()
     if hasattr(acc, "flush"):
         acc.flush()
-    updatable = []
-    for hmm in model_set:
-        st = acc.models.get(hmm.name)
-        if st is None:
-            continue
-        if st.occurrences < min_examples or st.occurrences == 0:
-            # HERest: "copied: only N egs" (a model never seen is never updated)
-            report.copied.append((hmm.name, st.occurrences))
-            continue
-        updatable.append((hmm, st))
+    updatable = updatable_models(model_set, acc, min_examples, report)
 
     # Gaussians, pooled over the states that share them (tying); the sums
     # of a shared Gaussian are taken around the same reference (its mean)
