@@ -26,8 +26,8 @@ import numpy as np
 from gaitkit.errors import GaitkitWarning
 from gaitkit.train.covariance import invert_covariance, regularised_message
 
-__all__ = ["UpdateReport", "update_model_set", "updatable_models", "update_gaussian", "update_transitions",
-           "invert_covariance"]
+__all__ = ["UpdateReport", "update_model_set", "updatable_models", "update_gaussian",
+           "update_transitions", "invert_covariance"]
 
 
 @dataclass
