@@ -25,7 +25,9 @@ worker; a scheduler that cannot be reached within `timeout` seconds is a
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
+import sys
 
 from gaitkit.errors import GaitkitError, UsageError
 
@@ -43,28 +45,79 @@ class InProcessEngine:
     def describe(self) -> str:
         return "in process"
 
-    def map(self, fn, items, *, shared=(), label=None, progress=None):
-        """``[fn(*shared, item) for item in items]``, with progress after each."""
+    def map(self, fn, items, *, shared=(), label=None, progress=None, names=None,
+            finished=None):
+        """``[fn(*shared, item) for item in items]``, with progress after each.
+
+        The arguments are those of :meth:`DaskEngine.map`; a task's error
+        reaches the caller as it was raised.
+        """
         items = list(items)
         out = []
         for k, item in enumerate(items):
             out.append(fn(*shared, item))
+            if finished is not None:
+                finished(k)
             if progress is not None:
                 progress(k + 1, len(items))
         return out
 
 
-def _run_task(fn, *args):
-    """Run one task on a worker; its error names the worker."""
+def _worker_address():
+    try:
+        from distributed import get_worker  # optional extra, present on a worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "a worker"
+
+
+#: glibc's mallopt parameters (malloc.h) and the values of its adaptive
+#: thresholds' ceiling on 64-bit Linux (DEFAULT_MMAP_THRESHOLD_MAX, twice it).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024
+_worker_ready = False
+
+
+def prepare_worker() -> bool:
+    """Undo, once per worker process, the allocator setting of Dask's nanny.
+
+    The nanny starts each worker with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``).  Setting any glibc malloc
+    threshold by hand switches off the adaptive mmap threshold, so that
+    every array above 128 kB is a fresh ``mmap`` whose pages fault in again
+    on first touch: on HERest's E-step (arrays of a few MB per utterance)
+    that was 8x the page faults and a quarter more CPU time per shard than
+    in process.  The ceiling the adaptive thresholds reach in a long run is
+    set instead, so a worker allocates as the client's own process does.
+
+    Returns
+    -------
+    bool
+        Whether the thresholds were set (glibc, the nanny's variable present).
+    """
+    global _worker_ready
+    if _worker_ready:
+        return False
+    _worker_ready = True
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:                     # not glibc (musl): nothing was switched off
+        return False
+    return bool(libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX)
+                and libc.mallopt(_M_TRIM_THRESHOLD, 2 * _MMAP_THRESHOLD_MAX))
+
+
+def _run_task(fn, name, *args):
+    """Run one task on a worker; its error names the task and the worker."""
+    prepare_worker()
     try:
         return fn(*args)
-    except (GaitkitError, OSError, ValueError) as exc:
-        try:
-            from distributed import get_worker  # optional extra, present on a worker
-            where = get_worker().address
-        except (ImportError, ValueError):
-            where = "a worker"
-        raise GaitkitError(f"on worker {where}: {exc}") from None
+    except (GaitkitError, OSError, ValueError, ArithmeticError) as exc:
+        where = f"{name} on worker {_worker_address()}" if name else \
+            f"on worker {_worker_address()}"
+        raise GaitkitError(f"{where}: {exc}") from None
 
 
 class DaskEngine:
@@ -133,27 +186,57 @@ class DaskEngine:
         self._client = self._cluster = None
         return False
 
-    def map(self, fn, items, *, shared=(), label=None, progress=None):
+    def map(self, fn, items, *, shared=(), label=None, progress=None, names=None,
+            finished=None):
         """Run ``fn(*shared, item)`` for every item on the cluster; results in order.
 
-        The `shared` arguments (the model set) are sent to the workers once,
-        not once per task.
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (pickled by reference) or a closure.
+        items : sequence
+            One task each.
+        shared : tuple
+            Arguments common to every task (the model set, the test takes):
+            sent to the workers once, not once per task.
+        label : str, optional
+            What the tasks are (for messages).
+        progress : callable(done, total), optional
+            After each task that finishes (in completion order).
+        names : sequence of str, optional
+            A name per task (a file, a fold, a row): a task's error starts
+            with it and the worker's address.
+        finished : callable(index), optional
+            With the index of each task as it finishes (completion order),
+            before `progress`.
+
+        Returns
+        -------
+        list
+            The results in the order of `items`, whatever order they finished in.
         """
         if self._client is None:
             raise GaitkitError("the Dask engine is not open (use it in a with block)")
         from distributed import as_completed  # optional extra, imported by __enter__
 
         items = list(items)
+        names = [None] * len(items) if names is None else list(names)
         # a list of one: scatter would take an iterable (a model set) apart
         shared_futures = [self._client.scatter([s], broadcast=True, hash=False)[0]
                           for s in shared]
-        futures = [self._client.submit(_run_task, fn, *shared_futures, item, pure=False,
-                                       retries=self.retries)
-                   for item in items]
+        futures = [self._client.submit(_run_task, fn, name, *shared_futures, item,
+                                       pure=False, retries=self.retries)
+                   for item, name in zip(items, names)]
+        index = {f.key: k for k, f in enumerate(futures)}
         try:
             done = 0
-            for _ in as_completed(futures, loop=self._client.loop, raise_errors=False):
+            for future in as_completed(futures, loop=self._client.loop, raise_errors=False):
+                if future.status == "error":
+                    # stop at the first failure: the caller writes nothing
+                    future.result()
                 done += 1
+                if finished is not None:
+                    finished(index[future.key])
                 if progress is not None:
                     progress(done, len(futures))
             return self._client.gather(futures)

@@ -105,6 +105,28 @@ def test_file_a_worker_cannot_read_names_the_file_and_the_worker(chain, local2, 
         collect_sharded(ms, utts, local2, shard_frames=SHARD)
 
 
+def test_workers_run_one_blas_thread_and_allocate_as_the_client_does(local2):
+    """Inside a task: every BLAS library limited to one thread, and a 2 MB array
+    freed and made again reuses its pages (the nanny's MALLOC_TRIM_THRESHOLD_
+    would make each one a fresh mmap: 512 page faults per array)."""
+    def state(_):
+        import resource
+
+        import numpy as np
+        from threadpoolctl import threadpool_info
+        before = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt
+        for _ in range(100):
+            a = np.ones(2 * 1024 * 1024 // 8)
+            del a
+        faults = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt - before
+        return ([i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"],
+                faults)
+
+    for threads, faults in local2.map(state, [0, 1]):
+        assert threads and set(threads) == {1}
+        assert faults < 100 * 512 // 4
+
+
 def test_unreachable_scheduler_is_named_within_the_timeout():
     with socket.socket() as s:          # a port nobody listens on
         s.bind(("127.0.0.1", 0))
