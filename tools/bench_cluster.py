@@ -17,8 +17,13 @@ back).  Every engine's accumulators are checked to be bit-identical.
 
 Usage::
 
-    python tools/bench_cluster.py [--frames 1000000] [--workers 1,2]
+    python tools/bench_cluster.py [--frames 1000000] [--workers 1,2] [--repeats 3]
                                   [--shard-frames 50000] [--out out/bench_cluster]
+
+The clusters are started first; then each repeat runs one iteration on
+every engine in turn (in process, 1 worker, 2 workers), so the load of a
+shared machine falls on all of them alike; the table gives each engine's
+median and the median over repeats of its ratio to the in-process run.
 
 The corpus and models are kept in ``--out`` and reused by later runs.
 The load average of the machine is printed with the figures.
@@ -26,9 +31,11 @@ The load average of the machine is printed with the figures.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import pickle
+import statistics
 import sys
 import time
 
@@ -119,6 +126,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=1_000_000)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--shard-frames", type=int, default=50_000)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="iterations per engine, the engines taking turns")
     ap.add_argument("--out", default=os.path.join(ROOT, "out", "bench_cluster"))
     args = ap.parse_args(argv)
     use_threads(1)
@@ -131,43 +140,62 @@ def main(argv=None):
     model_bytes = len(pickle.dumps(ms))
     task_bytes = sum(len(pickle.dumps(s)) for s in shards)
 
-    rows = []
-    rss0 = _status_kb("VmRSS")
-    _reset_peak()
-    ref, seconds = iteration(ms, utts, None, args.shard_frames)
-    client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
+    counts = [int(w) for w in args.workers.split(",") if w]
+    names = ["in process"] + [f"{n} worker{'s' if n > 1 else ''}" for n in counts]
+    seconds = {name: [] for name in names}
+    loads = []
+    client_mb, peaks, start_up = {}, {}, {}
+    engines = {}
+    with contextlib.ExitStack() as stack:
+        for name, n in zip(names[1:], counts):
+            t0 = time.perf_counter()
+            engines[name] = stack.enter_context(DaskEngine(workers=n, timeout=60))
+            start_up[name] = time.perf_counter() - t0
+        ref = None
+        for rep in range(args.repeats):
+            # the engines take turns within each repeat, so that a change of
+            # the machine's load falls on all of them alike
+            for name in names:
+                engine = engines.get(name)
+                loads.append(os.getloadavg()[0])
+                rss0 = _status_kb("VmRSS")
+                _reset_peak()
+                acc, took = iteration(ms, utts, engine, args.shard_frames)
+                client_mb[name] = max(client_mb.get(name, 0.0),
+                                      (_status_kb("VmHWM") - rss0) / 1024.0)
+                if engine is not None:
+                    peaks[name] = engine._client.run(_worker_peak_mb)
+                if ref is None:
+                    ref = acc
+                elif _bits(acc) != _bits(ref):
+                    raise SystemExit(f"{name}: the accumulators differ from in process")
+                seconds[name].append(took)
+                print(f"repeat {rep + 1}: {name} {took:.1f} s (load average {loads[-1]:.2f})",
+                      flush=True)
     acc_bytes = len(pickle.dumps(ref))
-    rows.append(("in process", seconds, client_mb, "-", 0))
-    base = seconds
-    for n in [int(w) for w in args.workers.split(",") if w]:
-        t0 = time.perf_counter()
-        with DaskEngine(workers=n, timeout=60) as engine:
-            start_up = time.perf_counter() - t0
-            rss0 = _status_kb("VmRSS")
-            _reset_peak()
-            acc, seconds = iteration(ms, utts, engine, args.shard_frames)
-            client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
-            peaks = engine._client.run(_worker_peak_mb)
-        if _bits(acc) != _bits(ref):
-            raise SystemExit(f"{n} workers: the accumulators differ from in process")
-        sent = n * model_bytes + task_bytes + len(shards) * acc_bytes
-        rows.append((f"{n} worker{'s' if n > 1 else ''} (start-up {start_up:.1f} s)", seconds,
-                     client_mb, " / ".join(f"{v:.0f}" for v in peaks.values()), sent))
-    print("\n| engine | s / iteration | frames/s | vs in process | client growth MB "
-          "| worker peak MB | bytes sent |")
+    base = statistics.median(seconds["in process"])
+    print(f"\n| engine | s / iteration (median of {args.repeats}) | frames/s | vs in process "
+          "(median of the repeats' ratios) | client growth MB | worker peak MB | bytes sent |")
     print("|---|---|---|---|---|---|---|")
-    for name, seconds, client_mb, workers, sent in rows:
-        print(f"| {name} | {seconds:.1f} | {n_frames / seconds:,.0f} | {base / seconds:.2f}x "
-              f"| {client_mb:.0f} | {workers} | {sent / 1e6:.1f} MB |")
-    per_core = n_frames / base
-    print(f"\nbit-identical accumulators on every engine; load average "
+    ratios = {}
+    for name, n in zip(names, [0] + counts):
+        med = statistics.median(seconds[name])
+        ratios[name] = statistics.median(b / t for b, t in zip(seconds["in process"],
+                                                                  seconds[name]))
+        sent = n * model_bytes + task_bytes + len(shards) * acc_bytes if n else 0
+        label = name + (f" (start-up {start_up[name]:.1f} s)" if n else "")
+        workers = " / ".join(f"{v:.0f}" for v in peaks[name].values()) if n else "-"
+        print(f"| {label} | {med:.1f} | {n_frames / med:,.0f} | {ratios[name]:.2f}x "
+              f"| {client_mb[name]:.0f} | {workers} | {f'{sent / 1e6:.1f} MB' if n else '-'} |")
+    print(f"\nbit-identical accumulators on every engine and repeat; load average "
+          f"{min(loads):.2f} to {max(loads):.2f} at the iterations' starts, "
           f"{os.getloadavg()[0]:.2f} at the end")
-    multi = [(int(w), r) for w, r in zip([w for w in args.workers.split(",") if w], rows[1:])
-             if int(w) > 1]
+    per_core = n_frames / base
+    multi = [(n, name) for n, name in zip(counts, names[1:]) if n > 1]
     if not multi:
         return
-    n, (_, seconds, *_rest) = multi[-1]
-    eff = base / seconds / n            # parallel efficiency measured at n workers
+    n, name = multi[-1]
+    eff = ratios[name] / n              # parallel efficiency measured at n workers
     hours100 = 100 * 3600 * FPS
     print(f"100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration at the measured "
           f"{per_core:,.0f} frames/s of one core and the efficiency {eff:.2f} measured "
