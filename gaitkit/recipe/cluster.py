@@ -46,7 +46,7 @@ class InProcessEngine:
         return "in process"
 
     def map(self, fn, items, *, shared=(), label=None, progress=None, names=None,
-            finished=None):
+            finished=None, keep=True):
         """``[fn(*shared, item) for item in items]``, with progress after each.
 
         The arguments are those of :meth:`DaskEngine.map`; a task's error
@@ -55,9 +55,10 @@ class InProcessEngine:
         items = list(items)
         out = []
         for k, item in enumerate(items):
-            out.append(fn(*shared, item))
+            result = fn(*shared, item)
+            out.append(result if keep else None)
             if finished is not None:
-                finished(k)
+                finished(k, result)
             if progress is not None:
                 progress(k + 1, len(items))
         return out
@@ -187,7 +188,7 @@ class DaskEngine:
         return False
 
     def map(self, fn, items, *, shared=(), label=None, progress=None, names=None,
-            finished=None):
+            finished=None, keep=True):
         """Run ``fn(*shared, item)`` for every item on the cluster; results in order.
 
         Parameters
@@ -206,9 +207,13 @@ class DaskEngine:
         names : sequence of str, optional
             A name per task (a file, a fold, a row): a task's error starts
             with it and the worker's address.
-        finished : callable(index), optional
-            With the index of each task as it finishes (completion order),
-            before `progress`.
+        finished : callable(index, result), optional
+            With each task's index and result as it finishes (completion
+            order), before `progress`.
+        keep : bool
+            Keep the results (else `finished` consumes them, e.g. writes
+            them, and the list holds None: the client then holds one
+            result at a time).
 
         Returns
         -------
@@ -228,18 +233,25 @@ class DaskEngine:
                                        pure=False, retries=self.retries)
                    for item, name in zip(items, names)]
         index = {f.key: k for k, f in enumerate(futures)}
+        results = [None] * len(futures)
         try:
             done = 0
-            for future in as_completed(futures, loop=self._client.loop, raise_errors=False):
+            for future, result in as_completed(futures, loop=self._client.loop,
+                                               with_results=True, raise_errors=False):
                 if future.status == "error":
-                    # stop at the first failure: the caller writes nothing
+                    # stop at the first failure: the caller writes nothing more
                     future.result()
+                k = index[future.key]
+                if keep:
+                    results[k] = result
+                future.release()
                 done += 1
                 if finished is not None:
-                    finished(index[future.key])
+                    finished(k, result)
+                del result
                 if progress is not None:
                     progress(done, len(futures))
-            return self._client.gather(futures)
+            return results
         finally:
             for f in futures + shared_futures:
                 f.release()

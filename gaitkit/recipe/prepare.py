@@ -49,7 +49,7 @@ from gaitkit.mocap.joints import joint_groups
 from gaitkit.mocap.steps import find_steps, leg_joints
 
 __all__ = ["PrepareConfig", "collect_inputs", "prepare_corpus", "prepare_synthetic",
-           "step_grammar", "MANIFEST_NAME"]
+           "step_grammar", "write_corpus_lists", "MANIFEST_NAME"]
 
 
 
@@ -204,9 +204,177 @@ def step_grammar(left: str, right: str):
                         sequence(one_or_more(sequence(rw, lw)), optional(rw)))
 
 
+@dataclass(frozen=True)
+class _TakeSettings:
+    """What every take's task needs besides its input (sent to each worker once)."""
+    config: PrepareConfig
+    kind: str
+    windows: list
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """What the corpus' first readable take fixes for the others."""
+    name: str
+    frame_time: float
+    spec: object
+    groups: object
+    legs: object
+    names: tuple
+    channels: tuple
+
+
+@dataclass
+class _TakeResult:
+    """One take, prepared (or why not): what the client writes and records."""
+    src: str
+    name: str | None = None
+    status: str = "ok"                  # "ok", "excluded" or "failed"
+    message: str = ""
+    failure: tuple | None = None        # (kind, message, HTKFormatError fields or None)
+    reference: _Reference | None = None
+    data: np.ndarray | None = None
+    samp_period: int = 0
+    steps: tuple = ()
+    motion: Motion | None = None
+    record: dict | None = None
+
+
+def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _TakeResult:
+    """Read one take and compute its parameter file's frames and its steps.
+
+    `first` is None for the corpus' first readable take, which then fixes
+    the reference; the others are checked against it.  Nothing is written.
+    """
+    done, item = task
+    config = shared.config
+    src = "<motion>" if isinstance(item, Motion) else os.fspath(item)
+    try:
+        motion = item if isinstance(item, Motion) else read_bvh(item)
+        name = motion.name or f"take{done:03d}"
+        source_fps = motion.fps
+        if config.fps is not None and not _same_rate(motion.frame_time, 1.0 / config.fps):
+            motion = F.resample(motion, config.fps)
+        if first is not None and not _same_rate(motion.frame_time, first.frame_time):
+            raise _TakeMismatch(f"take {name} runs at {1 / motion.frame_time:.6g} fps, "
+                                f"the corpus at {1 / first.frame_time:.6g} fps; give a frame "
+                                f"rate (--fps) to resample")
+        if first is None:
+            try:
+                spec = F.make_spec(motion, config.joints, config.root,
+                                   reference=config.reference)
+                groups = joint_groups(motion.skeleton.names, config.joint_preset,
+                                      config.roles, config.input_joints, config.output_joints)
+                legs = leg_joints(motion.skeleton.names, config.joint_preset, config.roles)
+            except UsageError as exc:
+                raise UsageError(f"{src}: {exc}") from None
+            first = _Reference(name, motion.frame_time, spec, groups, legs,
+                               tuple(motion.skeleton.names), tuple(motion.skeleton.channels))
+        elif (tuple(motion.skeleton.names) != first.names
+              or tuple(motion.skeleton.channels) != first.channels):
+            raise _TakeMismatch(f"take {name} has another skeleton (joints or channels) "
+                                f"than the corpus' first take {first.name}")
+    except HTKFormatError as exc:
+        return _TakeResult(src, status="failed", failure=(
+            "format", str(exc), (exc.message, exc.path, exc.line, exc.column, exc.offset,
+                                 exc.frame)))
+    except _TakeMismatch as exc:
+        return _TakeResult(src, status="failed", failure=("mismatch", str(exc), None))
+    result = _TakeResult(src, name, reference=first)
+    positions = motion.positions()
+    seg = find_steps(motion, legs=first.legs, positions=positions, left=config.labels[0],
+                     right=config.labels[1])
+    if seg.n_steps == 0:
+        result.status = "excluded"
+        result.message = (f"no complete step ({motion.n_frames} frames, threshold "
+                          f"{seg.threshold:.2f} deg)")
+        return result
+    start, end = seg.crop
+    feats = F.extract_features(motion, first.spec)
+    statics = feats[start:end].astype(np.float32)
+    if shared.windows:
+        data = htk_deltas.apply_windows(statics, shared.windows).astype(np.float32)
+    elif config.deltas:
+        data = htk_deltas.append_deltas(statics, shared.kind, config.delta_window,
+                                        config.acc_window)
+    else:
+        data = statics
+    r = motion.skeleton.index(first.spec.root_joint)
+    result.data = data
+    result.samp_period = F.samp_period_of(first.frame_time)
+    result.steps = tuple(seg.steps())
+    result.motion = motion if config.save_bvh else None
+    result.message = f"{seg.n_steps} steps, {end - start} frames"
+    result.record = dict(bvh=src, source_fps=source_fps, bvh_frames=motion.n_frames,
+                         crop_start=start, crop_end=end, frames=end - start,
+                         threshold=seg.threshold, origin=positions[start, r].tolist())
+    return result
+
+
+def _raise_unless_skipped(result: _TakeResult, config: PrepareConfig) -> None:
+    """A take that could not be read stops the run, unless `keep_going`."""
+    if result.failure is None or config.keep_going:
+        return
+    kind, message, fields = result.failure
+    if kind == "format":
+        text, path, line, column, offset, frame = fields
+        raise HTKFormatError(text, path, line=line, column=column, offset=offset, frame=frame)
+    raise UsageError(f"{result.src}: {message}")
+
+
+def _write_take(out_dir, result: _TakeResult, config: PrepareConfig, take_info) -> _TakeResult:
+    """Write one prepared take's files; the result keeps its record, not its frames."""
+    if result.status != "ok":
+        return result
+    name = result.name
+    rel = os.path.join("param", name + ".htk")
+    htk_param.write_param(os.path.join(out_dir, rel), result.data, result.samp_period,
+                          config.parm_kind)
+    sp = result.samp_period
+    labels = [htk_label.Label(s * sp, e * sp, lab) for s, e, lab in result.steps]
+    htk_label.write_lab(os.path.join(out_dir, "labels", "lab", name + ".lab"),
+                        htk_label.Transcription.from_labels(labels))
+    if result.motion is not None:
+        write_bvh(os.path.join(out_dir, "bvh", name + ".bvh"), result.motion)
+    info = dict(take_info(name)) if take_info else {}
+    record = CorpusTake(
+        name=name, steps=result.steps,
+        split="test" if _is_test(name, config.test_pattern) else "train",
+        param=rel.replace(os.sep, "/"), style=info.pop("style", None), extra=info,
+        **result.record)
+    return _TakeResult(result.src, name, "ok", result.message, None, result.reference,
+                       record=record)
+
+
+def write_corpus_lists(manifest: Manifest, out_dir) -> None:
+    """Write a corpus' HTK lists, label files and config from its manifest.
+
+    The MLF of every take and of the test takes, ``train/test/all.scp``,
+    the model list, dictionary, grammar and ``train.cfg``
+    (:data:`gaitkit.corpus.manifest.CORPUS_LISTS`), each atomically.
+    """
+    left, right = manifest.labels
+    sp = manifest.samp_period
+    path = lambda key: manifest.list_path(out_dir, key)                   # noqa: E731
+
+    def entries(takes):
+        return {f"*/{f.name}.lab": htk_label.Transcription.from_labels(
+            [htk_label.Label(s * sp, e * sp, lab) for s, e, lab in f.steps]) for f in takes}
+    htk_label.write_mlf(path("mlf"), entries(manifest.takes))
+    htk_label.write_mlf(path("test_mlf"), entries(manifest.takes_of("test")))
+    for key in ("train", "test", "all"):
+        with atomic_write(path(key), "w") as fh:
+            fh.write("".join(f.param + "\n" for f in manifest.takes_of(key)))
+    write_hmm_list(path("models"), [left, right])
+    write_dict(path("dict"), {lab: [Pronunciation([lab], outsym=lab)] for lab in (left, right)})
+    write_grammar(path("grammar"), step_grammar(left, right))
+    with atomic_write(path("config"), "w") as fh:
+        fh.write("APPLYVFLOOR = T\n")
+
+
 def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
                    progress=None, source: str = "bvh", extra: dict | None = None,
-                   take_info=None) -> dict:
+                   take_info=None, engine=None) -> dict:
     """Turn BVH takes into an HTK training corpus (layout in the module doc).
 
     Parameters
@@ -226,6 +394,13 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         More top-level manifest entries.
     take_info : callable, optional
         ``take_info(name) -> dict`` of more entries for a take's record.
+    engine : optional
+        Where the takes are read and their features computed
+        (:mod:`gaitkit.recipe.cluster`), one task per take after the first
+        (read here: it fixes the skeleton, features and frame rate); this
+        process writes every file, each take's as its task ends, the lists
+        and the manifest in input order at the end.  The corpus is the same
+        byte for byte on every engine.  None: one take after another here.
 
     Returns
     -------
@@ -247,98 +422,67 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
     out_dir = os.fspath(out_dir)
     kind = config.parm_kind
     windows = config.window_coefficients()
-    left, right = config.labels
 
-    spec = groups = legs = None
-    frame_time = None
-    first_name = None
+    shared = _TakeSettings(config, kind, windows)
+    names = [f"take {'<motion>' if isinstance(item, Motion) else os.fspath(item)}"
+             for item in items]
+    first = None                        # the corpus' first readable take: its reference
     files, excluded, failed = [], [], []
-    transcriptions = {}
-    total = len(items)
+    results = [None] * len(items)
+    done = [0]
 
-    def report(done, name, status, message=""):
+    def take_done(k, result):
+        # written as it arrives (any order: one file per take); kept: its record only
+        result = _write_take(out_dir, result, config, take_info)
+        results[k] = result
+        done[0] += 1
+        if result.failure is not None and config.keep_going:
+            report(done[0], result.src, "failed", result.failure[1])
+        elif result.status == "excluded":
+            report(done[0], result.name, "excluded", result.message)
+        elif result.status == "ok":
+            report(done[0], result.name, "ok", result.message)
+
+    def report(n, name, status, message=""):
         if progress is not None:
-            progress(done, total, name, status, message)
+            progress(n, len(items), name, status, message)
 
-    for done, item in enumerate(items, start=1):
-        src = "<motion>" if isinstance(item, Motion) else item
-        try:
-            motion = item if isinstance(item, Motion) else read_bvh(item)
-            name = motion.name or f"take{done:03d}"
-            source_fps = motion.fps
-            if config.fps is not None and not _same_rate(motion.frame_time, 1.0 / config.fps):
-                motion = F.resample(motion, config.fps)
-            if frame_time is None:
-                frame_time = motion.frame_time
-            elif not _same_rate(motion.frame_time, frame_time):
-                raise _TakeMismatch(f"take {name} runs at {1 / motion.frame_time:.6g} fps, "
-                                    f"the corpus at {1 / frame_time:.6g} fps; give a frame "
-                                    f"rate (--fps) to resample")
-            if spec is None:
-                try:
-                    spec = F.make_spec(motion, config.joints, config.root,
-                                       reference=config.reference)
-                    groups = joint_groups(motion.skeleton.names, config.joint_preset,
-                                          config.roles, config.input_joints,
-                                          config.output_joints)
-                    legs = leg_joints(motion.skeleton.names, config.joint_preset, config.roles)
-                except UsageError as exc:
-                    raise UsageError(f"{src}: {exc}") from None
-                first_name = name
-            elif (motion.skeleton.names != spec.skeleton.names
-                  or motion.skeleton.channels != spec.skeleton.channels):
-                raise _TakeMismatch(f"take {name} has another skeleton (joints or channels) "
-                                    f"than the corpus' first take {first_name}")
-        except (HTKFormatError, _TakeMismatch) as exc:
-            if config.keep_going:
-                failed.append(FailedInput(os.fspath(src), str(exc)))
-                report(done, os.fspath(src), "failed", str(exc))
-                continue
-            if isinstance(exc, HTKFormatError):
-                raise
-            raise UsageError(f"{src}: {exc}") from None
-
-        positions = motion.positions()
-        seg = find_steps(motion, legs=legs, positions=positions, left=left, right=right)
-        if seg.n_steps == 0:
-            reason = (f"no complete step ({motion.n_frames} frames, threshold "
-                      f"{seg.threshold:.2f} deg)")
-            excluded.append(ExcludedTake(name, os.fspath(src), reason))
-            report(done, name, "excluded", reason)
-            continue
-        start, end = seg.crop
-        feats = F.extract_features(motion, spec)
-        statics = feats[start:end].astype(np.float32)
-        if windows:
-            data = htk_deltas.apply_windows(statics, windows).astype(np.float32)
-        elif config.deltas:
-            data = htk_deltas.append_deltas(statics, kind, config.delta_window,
-                                            config.acc_window)
+    # the first readable take decides the skeleton, the features and the frame
+    # rate of the corpus: it is read here, before the others are handed out
+    k = 0
+    while k < len(items) and first is None:
+        result = _prepare_take(shared, None, (k + 1, items[k]))
+        _raise_unless_skipped(result, config)
+        take_done(k, result)
+        if result.failure is None:
+            first = result.reference
+        k += 1
+    rest = list(range(k, len(items)))
+    if rest:
+        tasks = [(j + 1, items[j]) for j in rest]
+        if engine is None:
+            for j, task in zip(rest, tasks):
+                result = _prepare_take(shared, first, task)
+                _raise_unless_skipped(result, config)
+                take_done(j, result)
         else:
-            data = statics
-        samp_period = F.samp_period_of(frame_time)
-        rel = os.path.join("param", name + ".htk")
-        htk_param.write_param(os.path.join(out_dir, rel), data, samp_period, kind)
-        labels = [htk_label.Label(s * samp_period, e * samp_period, lab)
-                  for s, e, lab in seg.steps()]
-        transcription = htk_label.Transcription.from_labels(labels)
-        htk_label.write_lab(os.path.join(out_dir, "labels", "lab", name + ".lab"), transcription)
-        transcriptions[name] = transcription
-        if config.save_bvh:
-            write_bvh(os.path.join(out_dir, "bvh", name + ".bvh"), motion)
-        r = motion.skeleton.index(spec.root_joint)
-        info = dict(take_info(name)) if take_info else {}
-        files.append(CorpusTake(
-            name=name, bvh=os.fspath(src), source_fps=source_fps, bvh_frames=motion.n_frames,
-            crop_start=start, crop_end=end, frames=end - start, threshold=seg.threshold,
-            steps=seg.steps(), split="test" if _is_test(name, config.test_pattern) else "train",
-            param=rel.replace(os.sep, "/"), origin=positions[start, r].tolist(),
-            style=info.pop("style", None), extra=info))
-        report(done, name, "ok", f"{seg.n_steps} steps, {end - start} frames")
-
+            def arrived(m, result):
+                _raise_unless_skipped(result, config)
+                take_done(rest[m], result)
+            engine.map(_prepare_take, tasks, shared=(shared, first), label="prepare takes",
+                       names=[names[j] for j in rest], finished=arrived, keep=False)
+    for result in results:              # in input order, whatever order they finished in
+        if result.failure is not None:
+            failed.append(FailedInput(result.src, result.failure[1]))
+        elif result.status == "excluded":
+            excluded.append(ExcludedTake(result.name, result.src, result.message))
+        else:
+            files.append(result.record)
     if not files:
         raise UsageError("no take of the input has a complete step: nothing to prepare"
                          + (f" ({len(failed)} unreadable)" if failed else ""))
+    left, right = config.labels
+    spec, groups, legs, frame_time = first.spec, first.groups, first.legs, first.frame_time
 
     manifest = Manifest(
         features=spec, frame_time=frame_time, parm_kind=kind, groups=groups,
@@ -348,28 +492,14 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         hts_windows=[w.tolist() for w in windows] if windows else None, legs=legs,
         source=source, excluded=excluded, failed=failed, lists=CORPUS_LISTS, extra=extra)
 
-    # labels, lists, config
-    path = lambda key: manifest.list_path(out_dir, key)                   # noqa: E731
-    entries = {f"*/{f.name}.lab": transcriptions[f.name] for f in files}
-    htk_label.write_mlf(path("mlf"), entries)
-    test = manifest.takes_of("test")
-    htk_label.write_mlf(path("test_mlf"), {f"*/{f.name}.lab": transcriptions[f.name]
-                                           for f in test})
-    for key in ("train", "test", "all"):
-        with atomic_write(path(key), "w") as fh:
-            fh.write("".join(f.param + "\n" for f in manifest.takes_of(key)))
-    write_hmm_list(path("models"), [left, right])
-    write_dict(path("dict"), {lab: [Pronunciation([lab], outsym=lab)] for lab in (left, right)})
-    write_grammar(path("grammar"), step_grammar(left, right))
-    with atomic_write(path("config"), "w") as fh:
-        fh.write("APPLYVFLOOR = T\n")
+    write_corpus_lists(manifest, out_dir)
     manifest.write(os.path.join(out_dir, MANIFEST_NAME))
     return manifest
 
 
 def prepare_synthetic(out_dir, styles=None, takes: int = 3, *, seed: int = 0,
                       seconds: float = 8.0, fps: float = 30.0,
-                      config: PrepareConfig | None = None, progress=None) -> dict:
+                      config: PrepareConfig | None = None, progress=None, engine=None) -> dict:
     """Prepare a corpus from the synthetic walker (:mod:`gaitkit.mocap.synthetic`).
 
     Parameters
@@ -385,6 +515,8 @@ def prepare_synthetic(out_dir, styles=None, takes: int = 3, *, seed: int = 0,
     config : PrepareConfig, optional
         Default: the test set is the last take of every style.
     progress : callable, optional
+    engine : optional
+        Where the takes' features are computed (as for :func:`prepare_corpus`).
 
     Returns
     -------
@@ -400,4 +532,8 @@ def prepare_synthetic(out_dir, styles=None, takes: int = 3, *, seed: int = 0,
                            "seconds": seconds, "fps": fps,
                            "parameters": {s: synthetic.PRESETS[s].to_dict() for s in used}}}
     return prepare_corpus(motions, out_dir, config, progress=progress, source="synthetic",
-                          extra=extra, take_info=lambda name: {"style": name.split("_")[1]})
+                          extra=extra, take_info=_synthetic_style, engine=engine)
+
+
+def _synthetic_style(name):
+    return {"style": name.split("_")[1]}
