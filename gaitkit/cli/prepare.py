@@ -15,6 +15,7 @@ from gaitkit.errors import HTKFormatError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap import joints as J
 from gaitkit.mocap import synthetic
+from gaitkit.recipe.cluster import InProcessEngine, open_engine
 from gaitkit.recipe.config import corpus_windows_setting, load_config
 from gaitkit.recipe.prepare import (
     PrepareConfig,
@@ -128,11 +129,21 @@ class _Progress:
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
               help="Recipe file (TOML): its [corpus] and [synthetic] settings stand for "
                    "the options above that are not given.")
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Read the takes and compute their features on a local Dask cluster of "
+                   "this many worker processes (needs gaitkit[cluster]); the corpus is the "
+                   "same byte for byte.")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              show_default="$GAITKIT_SCHEDULER when set",
+              help="Do it on an existing Dask cluster instead.")
+@click.option("--ship-data", is_flag=True,
+              help="Send each BVH file's bytes with its task instead of letting the workers "
+                   "read the path.")
 @click.pass_context
 def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, joints,
             input_joints, output_joints, preset, roles, root, deltas, accels, delta_window,
             acc_window, windows, test_pattern, keep_going, save_bvh, reference, force,
-            config_path):
+            config_path, workers, scheduler, ship_data):
     """Turn BVH files (or the synthetic walker) into an HTK corpus.
 
     INPUTS are BVH files or folders of them.  An OUTPUT made from the same
@@ -143,6 +154,7 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     Examples:
     gaitkit prepare takes/ -o out/corpus --test-pattern '*_002'
     gaitkit prepare --synthetic --styles normal,proud --takes 3 -o out/corpus
+    gaitkit prepare takes/ -o out/corpus --workers 2
     """
     quiet = bool(ctx.obj and ctx.obj.get("quiet"))
     if config_path is not None:
@@ -206,11 +218,16 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     total = len(walker["styles"]) * takes if synthetic else len(sources)
     bar = _Progress(total, quiet)
     try:
-        if synthetic:
-            manifest = prepare_synthetic(out_dir, style_list, takes, seed=seed, seconds=seconds,
-                                         fps=fps or 30.0, config=config, progress=bar)
-        else:
-            manifest = prepare_corpus(list(inputs), out_dir, config, progress=bar)
+        with open_engine(workers, scheduler) as engine:
+            # in process: no engine, the takes one after another as before
+            engine = None if isinstance(engine, InProcessEngine) else engine
+            if synthetic:
+                manifest = prepare_synthetic(out_dir, style_list, takes, seed=seed,
+                                             seconds=seconds, fps=fps or 30.0, config=config,
+                                             progress=bar, engine=engine)
+            else:
+                manifest = prepare_corpus(list(inputs), out_dir, config, progress=bar,
+                                          engine=engine, ship_data=ship_data)
     finally:
         bar.close()
     write_record(out_dir, record)

@@ -18,7 +18,8 @@ from gaitkit.errors import UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.htk.label import read_lab
 from gaitkit.realtime.options import SETTINGS
-from gaitkit.recipe.cluster import open_engine
+from gaitkit.corpus.manifest import Manifest
+from gaitkit.recipe.cluster import InProcessEngine, open_engine
 from gaitkit.recipe.config import default_config, load_config, reconstructor_options
 from gaitkit.recipe.decode import decode_corpus
 from gaitkit.recipe.demo import run_demo
@@ -29,6 +30,7 @@ from gaitkit.recipe.evaluate import (
     write_results,
 )
 from gaitkit.recipe.evaluate import evaluate as run
+from gaitkit.recipe.loso import corpus_styles, format_loso, leave_one_style_out
 from gaitkit.recipe.reconstruct import reconstruct_file
 from gaitkit.recipe.synthesise import synthesise_labels
 from gaitkit.recipe.train import train_models
@@ -374,33 +376,93 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
                    "test takes.")
 @click.option("--view-dir", type=click.Path(file_okay=False), default="views",
               show_default=True, help="Folder of the --view pages (view_<take>.html).")
+@click.option("--loso", is_flag=True,
+              help="Leave one style out: for each style of the corpus, train models (with the "
+                   "recipe's settings) on the other styles' takes and evaluate them on its "
+                   "takes; the table is the mean over the folds.")
+@click.option("--loso-dir", type=click.Path(file_okay=False), default=None,
+              show_default="MODEL_DIR/loso",
+              help="With --loso: the folder of the folds (<style>/corpus, models, results).")
+@click.option("--styles", default=None,
+              help="With --loso: only these held-out styles (comma-separated).")
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Run the rows (or with --loso the folds) as tasks on a local Dask cluster "
+                   "of this many worker processes (needs gaitkit[cluster]); the figures are "
+                   "the same, only the timing columns are measured on the workers.")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              show_default="$GAITKIT_SCHEDULER when set",
+              help="Run them on an existing Dask cluster instead (the workers read the "
+                   "corpus and model folders, and write the folds, at the paths given).")
 def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_views,
-             view_dir):
+             view_dir, loso, loso_dir, styles, workers, scheduler):
     """The reconstruction metrics table over a corpus' test takes.
 
     The model folder comes first, then the corpus, as for decode.
 
-    Example: gaitkit evaluate out/models out/corpus --text out/results.txt
+    \b
+    Examples:
+    gaitkit evaluate out/models out/corpus --text out/results.txt
+    gaitkit evaluate out/models out/corpus --loso --workers 2
     """
     _check_order("evaluate", model_dir, corpus_dir)
+    if (loso_dir or styles) and not loso:
+        raise click.UsageError("--loso-dir and --styles go with --loso")
     config = _config(config_path)
     e = config["evaluate"]
     base = _recipe_options(config)          # the recipe's settings, as gaitkit demo uses them
     conditions = QUICK_CONDITIONS if quick else DEFAULT_CONDITIONS
     rows = [name for name, _ in conditions] + (_baseline_rows(e["context"]) if e["baselines"]
                                                else [])
-    bar = Progress("evaluating", sum(_row_cost(r) for r in rows))
-    try:
-        result = run(corpus_dir, model_dir, conditions=conditions, baselines=e["baselines"],
-                     context=e["context"], gmr_components=e["gmr_components"],
-                     base_options=base, progress=lambda name: bar.start(name, _row_cost(name)))
-    finally:
-        bar.close()
+    with open_engine(workers, scheduler) as engine:
+        # in process, no engine: the rows one after another, each named as it starts
+        engine = None if isinstance(engine, InProcessEngine) else engine
+        if loso:
+            _evaluate_loso(corpus_dir, loso_dir or os.path.join(model_dir, "loso"), config,
+                           conditions, base, styles, engine, json_path, text_path)
+            return
+        bar = Progress("evaluating", sum(_row_cost(r) for r in rows))
+        try:
+            result = run(corpus_dir, model_dir, conditions=conditions, baselines=e["baselines"],
+                         context=e["context"], gmr_components=e["gmr_components"],
+                         base_options=base, engine=engine,
+                         progress=(lambda name: bar.start(name, _row_cost(name)))
+                         if engine is None else None,
+                         finished=(lambda name: bar.done(name, _row_cost(name)))
+                         if engine is not None else None)
+        finally:
+            bar.close()
     write_results(result, json_path, text_path)
     _echo(format_table(result).rstrip())
     if n_views:
         views = write_test_views(view_dir, corpus_dir, model_dir, n_views, options=base)
         _echo(f"views: {len(views)} page(s) in {view_dir}")
+
+
+def _evaluate_loso(corpus_dir, work_dir, config, conditions, base, styles, engine, json_path,
+                   text_path):
+    """``evaluate --loso``: one fold per style, one bar over the folds."""
+    e = config["evaluate"]
+    chosen = [s.strip() for s in styles.split(",") if s.strip()] if styles else None
+    n_folds = len(chosen) if chosen else len(corpus_styles(Manifest.of_corpus(corpus_dir)))
+    bar = Progress("leave one style out", n_folds)
+    try:
+        summary = leave_one_style_out(
+            corpus_dir, work_dir, config, conditions=conditions, styles=chosen,
+            baselines=e["baselines"], context=e["context"], gmr_components=e["gmr_components"],
+            base_options=base, engine=engine, finished=lambda style: bar.done(f"fold {style}"))
+    finally:
+        bar.close()
+    text = format_loso(summary)
+    if json_path:
+        with atomic_write(json_path, "w") as f:
+            json.dump(summary, f, indent=1)
+            f.write("\n")
+    if text_path:
+        with atomic_write(text_path, "w") as f:
+            f.write(text)
+    _echo(text.rstrip())
+    _echo(f"folds in {work_dir}/<style>; {len(summary['warnings'])} distinct gaitkit "
+          f"warning(s) while training them")
 
 
 # ------------------------------------------------------------------------ demo

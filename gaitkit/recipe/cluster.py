@@ -31,7 +31,7 @@ import sys
 
 from gaitkit.errors import GaitkitError, UsageError
 
-__all__ = ["InProcessEngine", "DaskEngine", "open_engine", "SCHEDULER_ENV"]
+__all__ = ["InProcessEngine", "DaskEngine", "open_engine", "worker_address", "SCHEDULER_ENV"]
 
 #: The environment variable naming an existing scheduler.
 SCHEDULER_ENV = "GAITKIT_SCHEDULER"
@@ -64,12 +64,22 @@ class InProcessEngine:
         return out
 
 
-def _worker_address():
+def worker_address():
+    """The address of the Dask worker running the caller, or None outside one.
+
+    Never imports Dask: a process that has not imported it is no worker.
+    """
+    distributed = sys.modules.get("distributed")
+    if distributed is None:
+        return None
     try:
-        from distributed import get_worker  # optional extra, present on a worker
-        return get_worker().address
-    except (ImportError, ValueError):
-        return "a worker"
+        return distributed.get_worker().address
+    except ValueError:                  # Dask imported, but not running a task
+        return None
+
+
+def _worker_address():
+    return worker_address() or "a worker"
 
 
 #: glibc's mallopt parameters (malloc.h) and the values of its adaptive

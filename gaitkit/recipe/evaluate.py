@@ -29,6 +29,7 @@ import json
 import os
 import re
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -206,8 +207,44 @@ def _summarise(name, per_take, styles_true, styles_pred, timing=None):
     return row
 
 
+def _baseline_name(label, ctx, context):
+    return f"{label} baseline, " + ("current frame" if ctx == 0 else f"{context + 1} frames stacked")
+
+
+@dataclass
+class _RowContext:
+    """What every row of one evaluation needs (sent to each worker once)."""
+    model_set: object
+    trained_on: Manifest
+    train_mean: object
+    base: dict
+    test: list
+    scorer: TakeScorer
+    in_static: np.ndarray
+    train_inputs: list | None
+    train_outputs: list | None
+    gmr_components: int
+
+
+def _row_task(ctx: _RowContext, task) -> dict:
+    """One row of the table: a reconstructor condition or a frame-wise baseline."""
+    kind, name, spec = task
+    if kind == "reconstructor":
+        rec = Reconstructor(ctx.model_set, ctx.trained_on, train_mean=ctx.train_mean,
+                            **dict(ctx.base, **spec))
+        return reconstructor_row(name, rec, ctx.test, ctx.scorer)
+    label, c = spec
+    model_cls, kwargs = ((RidgeRegression, {}) if label == "ridge" else
+                         (GaussianMixtureRegression, {"n_components": ctx.gmr_components}))
+    model = model_cls(**kwargs).fit([stack_context(x, c) for x in ctx.train_inputs],
+                                    ctx.train_outputs)
+    return regression_row(name, lambda x: model.predict(stack_context(x, c)), ctx.test,
+                          ctx.scorer, ctx.in_static)
+
+
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
-             context=4, gmr_components=8, base_options=None, progress=None) -> dict:
+             context=4, gmr_components=8, base_options=None, progress=None, finished=None,
+             engine=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -229,7 +266,15 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     base_options : dict, optional
         Options common to every reconstructor row (e.g. the recipe's).
     progress : callable, optional
-        ``progress(name)`` before each row.
+        ``progress(name)`` before each row (in process only).
+    finished : callable, optional
+        ``finished(name)`` after each row, in the order they finish.
+    engine : optional
+        Where the rows run (:mod:`gaitkit.recipe.cluster`), one task per
+        row; in this process, one row after another, when None.  The
+        figures are the same on every engine; only the timing columns
+        (``median_us``, ``p99_us``, ``replay_fps``) are measured where the
+        row ran.
 
     Returns
     -------
@@ -259,30 +304,28 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     scorer = TakeScorer(corpus, train)
     in_static = np.asarray(corpus.input_static, dtype=np.intp)
     out_static = scorer.out_static
-    rows = []
-    base = dict(base_options or {})
-    for name, opts in conditions:
-        if progress:
-            progress(name)
-        rec = Reconstructor(model_set, trained_on,
-                            train_mean=stats.mean if stats is not None else None,
-                            **dict(base, **opts))
-        rows.append(reconstructor_row(name, rec, test, scorer))
+    tasks = [("reconstructor", name, opts) for name, opts in conditions]
     if baselines:
-        xs = [s[:, in_static] for _, _, s in train]
-        ys = [s[:, out_static] for _, _, s in train]
-        for label, model_cls, kwargs in (("ridge", RidgeRegression, {}),
-                                         ("GMR", GaussianMixtureRegression,
-                                          {"n_components": gmr_components})):
-            for ctx in (0, context):
-                name = f"{label} baseline, " + ("current frame" if ctx == 0
-                                                else f"{ctx + 1} frames stacked")
-                if progress:
-                    progress(name)
-                model = model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys)
-                rows.append(regression_row(
-                    name, lambda x, m=model, c=ctx: m.predict(stack_context(x, c)),
-                    test, scorer, in_static))
+        tasks += [("baseline", _baseline_name(label, ctx, context), (label, ctx))
+                  for label in ("ridge", "GMR") for ctx in (0, context)]
+    shared = _RowContext(model_set, trained_on, stats.mean if stats is not None else None,
+                         dict(base_options or {}), test, scorer, in_static,
+                         [s[:, in_static] for _, _, s in train] if baselines else None,
+                         [s[:, out_static] for _, _, s in train] if baselines else None,
+                         gmr_components)
+    if engine is None:
+        rows = []
+        for task in tasks:
+            if progress:
+                progress(task[1])
+            rows.append(_row_task(shared, task))
+            if finished:
+                finished(task[1])
+    else:
+        # one task per row; the rows come back in table order whatever finished first
+        rows = engine.map(_row_task, tasks, shared=(shared,), label="evaluate rows",
+                          names=[f"row {t[1]!r}" for t in tasks],
+                          finished=(lambda k, _: finished(tasks[k][1])) if finished else None)
     real_acc = float(np.mean([scorer.classify(s[:, out_static]) == st for _, st, s in test]))
     return {"rows": rows, "chance": 1.0 / len(scorer.styles), "styles": scorer.styles,
             "real_legs_style_acc": real_acc, "test_takes": [n for n, _, _ in test],

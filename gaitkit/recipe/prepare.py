@@ -44,12 +44,13 @@ from gaitkit.htk.grammar import alternatives, one_or_more, optional, sequence, w
 from gaitkit.htk.hmmlist import write_hmm_list
 from gaitkit.mocap import features as F
 from gaitkit.mocap import synthetic
-from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
+from gaitkit.mocap.bvh import Motion, parse_bvh, read_bvh, write_bvh
 from gaitkit.mocap.joints import joint_groups
 from gaitkit.mocap.steps import find_steps, leg_joints
+from gaitkit.recipe.cluster import worker_address
 
 __all__ = ["PrepareConfig", "collect_inputs", "prepare_corpus", "prepare_synthetic",
-           "step_grammar", "write_corpus_lists", "MANIFEST_NAME"]
+           "step_grammar", "write_corpus_lists", "ShippedFile", "ship_files", "MANIFEST_NAME"]
 
 
 
@@ -232,6 +233,7 @@ class _TakeResult:
     status: str = "ok"                  # "ok", "excluded" or "failed"
     message: str = ""
     failure: tuple | None = None        # (kind, message, HTKFormatError fields or None)
+    worker: str | None = None           # the Dask worker that found the failure
     reference: _Reference | None = None
     data: np.ndarray | None = None
     samp_period: int = 0
@@ -248,9 +250,10 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
     """
     done, item = task
     config = shared.config
-    src = "<motion>" if isinstance(item, Motion) else os.fspath(item)
+    src = ("<motion>" if isinstance(item, Motion) else
+           item.path if isinstance(item, ShippedFile) else os.fspath(item))
     try:
-        motion = item if isinstance(item, Motion) else read_bvh(item)
+        motion = _read_take(item)
         name = motion.name or f"take{done:03d}"
         source_fps = motion.fps
         if config.fps is not None and not _same_rate(motion.frame_time, 1.0 / config.fps):
@@ -275,11 +278,12 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
             raise _TakeMismatch(f"take {name} has another skeleton (joints or channels) "
                                 f"than the corpus' first take {first.name}")
     except HTKFormatError as exc:
-        return _TakeResult(src, status="failed", failure=(
+        return _TakeResult(src, status="failed", worker=worker_address(), failure=(
             "format", str(exc), (exc.message, exc.path, exc.line, exc.column, exc.offset,
                                  exc.frame)))
     except _TakeMismatch as exc:
-        return _TakeResult(src, status="failed", failure=("mismatch", str(exc), None))
+        return _TakeResult(src, status="failed", worker=worker_address(),
+                           failure=("mismatch", str(exc), None))
     result = _TakeResult(src, name, reference=first)
     positions = motion.positions()
     seg = find_steps(motion, legs=first.legs, positions=positions, left=config.labels[0],
@@ -311,15 +315,53 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
     return result
 
 
+@dataclass(frozen=True)
+class ShippedFile:
+    """A BVH file's bytes, read by the client and sent with its task (``--ship-data``)."""
+    path: str
+    data: bytes
+
+
+def ship_files(items) -> list:
+    """The items with every file path replaced by its :class:`ShippedFile`."""
+    out = []
+    for item in items:
+        if isinstance(item, Motion):
+            out.append(item)
+            continue
+        path = os.fspath(item)
+        try:
+            with open(path, "rb") as f:
+                out.append(ShippedFile(path, f.read()))
+        except OSError as exc:
+            raise HTKFormatError(f"cannot read the file: {exc.strerror}", path) from None
+    return out
+
+
+def _read_take(item) -> Motion:
+    if isinstance(item, Motion):
+        return item
+    if not isinstance(item, ShippedFile):
+        return read_bvh(item)
+    # as read_bvh decodes a file
+    try:
+        text = item.data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = item.data.decode("latin-1")
+    return parse_bvh(text, item.path, os.path.splitext(os.path.basename(item.path))[0])
+
+
 def _raise_unless_skipped(result: _TakeResult, config: PrepareConfig) -> None:
     """A take that could not be read stops the run, unless `keep_going`."""
     if result.failure is None or config.keep_going:
         return
     kind, message, fields = result.failure
+    where = f" (read on worker {result.worker})" if result.worker else ""
     if kind == "format":
         text, path, line, column, offset, frame = fields
-        raise HTKFormatError(text, path, line=line, column=column, offset=offset, frame=frame)
-    raise UsageError(f"{result.src}: {message}")
+        raise HTKFormatError(text + where, path, line=line, column=column, offset=offset,
+                             frame=frame)
+    raise UsageError(f"{result.src}: {message}{where}")
 
 
 def _write_take(out_dir, result: _TakeResult, config: PrepareConfig, take_info) -> _TakeResult:
@@ -374,7 +416,7 @@ def write_corpus_lists(manifest: Manifest, out_dir) -> None:
 
 def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
                    progress=None, source: str = "bvh", extra: dict | None = None,
-                   take_info=None, engine=None) -> dict:
+                   take_info=None, engine=None, ship_data=False) -> dict:
     """Turn BVH takes into an HTK training corpus (layout in the module doc).
 
     Parameters
@@ -401,6 +443,9 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
         process writes every file, each take's as its task ends, the lists
         and the manifest in input order at the end.  The corpus is the same
         byte for byte on every engine.  None: one take after another here.
+    ship_data : bool
+        With an engine: read each BVH file here and send its bytes with its
+        task, instead of letting the worker read the path.
 
     Returns
     -------
@@ -426,6 +471,8 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
     shared = _TakeSettings(config, kind, windows)
     names = [f"take {'<motion>' if isinstance(item, Motion) else os.fspath(item)}"
              for item in items]
+    if ship_data and engine is not None:
+        items = ship_files(items)
     first = None                        # the corpus' first readable take: its reference
     files, excluded, failed = [], [], []
     results = [None] * len(items)
