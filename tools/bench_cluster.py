@@ -35,6 +35,7 @@ import contextlib
 import math
 import os
 import pickle
+import resource
 import statistics
 import sys
 import time
@@ -79,6 +80,24 @@ def _worker_peak_mb():
     return _status_kb("VmHWM") / 1024.0
 
 
+def _cpu_seconds():
+    # user + system CPU of the calling process, all its threads
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _pid_and_cpu():
+    return os.getpid(), _cpu_seconds()
+
+
+def _cluster_cpu(engine):
+    """CPU seconds so far of every worker process, and of the scheduler when it
+    is not this process (a LocalCluster's runs in the client's)."""
+    client = engine._client
+    pid, sched = client.run_on_scheduler(_pid_and_cpu)
+    return client.run(_cpu_seconds), (None if pid == os.getpid() else sched)
+
+
 def build(out, frames, shard_frames):
     corpus = os.path.join(out, f"corpus_{frames}")
     takes = max(1, math.ceil(frames / (STYLES * SECONDS * FPS)))
@@ -108,12 +127,27 @@ def build(out, frames, shard_frames):
     return ms, utts
 
 
+def _cpu_delta(before, engine):
+    client0, cluster0 = before
+    client = _cpu_seconds() - client0
+    if engine is None:
+        return client, [], 0.0
+    workers, scheduler = _cluster_cpu(engine)
+    return (client, [workers[w] - cluster0[0].get(w, 0.0) for w in sorted(workers)],
+            None if scheduler is None else scheduler - cluster0[1])
+
+
 def iteration(ms, utts, engine, shard_frames):
     t0 = time.perf_counter()
     acc, _ = collect_sharded(ms, utts, engine, shard_frames=shard_frames)
+    t1, c1 = time.perf_counter(), _cpu_seconds()
     model = pickle.loads(pickle.dumps(ms))          # the M-step edits its model set
     reestimate(model, acc)
+    mstep[0] = time.perf_counter() - t1, _cpu_seconds() - c1
     return acc, time.perf_counter() - t0
+
+
+mstep = [(0.0, 0.0)]                    # the last iteration's M-step: wall, CPU seconds
 
 
 def _bits(acc):
@@ -143,6 +177,7 @@ def main(argv=None):
     counts = [int(w) for w in args.workers.split(",") if w]
     names = ["in process"] + [f"{n} worker{'s' if n > 1 else ''}" for n in counts]
     seconds = {name: [] for name in names}
+    cpu = {name: [] for name in names}      # (client, [each worker], scheduler) CPU seconds
     loads = []
     client_mb, peaks, start_up = {}, {}, {}
     engines = {}
@@ -160,7 +195,9 @@ def main(argv=None):
                 loads.append(os.getloadavg()[0])
                 rss0 = _status_kb("VmRSS")
                 _reset_peak()
+                cpu0 = _cpu_seconds(), _cluster_cpu(engine) if engine is not None else None
                 acc, took = iteration(ms, utts, engine, args.shard_frames)
+                cpu[name].append(_cpu_delta(cpu0, engine) + mstep[0])
                 client_mb[name] = max(client_mb.get(name, 0.0),
                                       (_status_kb("VmHWM") - rss0) / 1024.0)
                 if engine is not None:
@@ -187,6 +224,30 @@ def main(argv=None):
         workers = " / ".join(f"{v:.0f}" for v in peaks[name].values()) if n else "-"
         print(f"| {label} | {med:.1f} | {n_frames / med:,.0f} | {ratios[name]:.2f}x "
               f"| {client_mb[name]:.0f} | {workers} | {f'{sent / 1e6:.1f} MB' if n else '-'} |")
+    # CPU seconds do not depend on how many other processes share the cores:
+    # they show what each engine costs, and so what it would give on an idle
+    # machine, when the wall-clock figures of a busy one cannot
+    # idle estimate: the M-step (client) after the busiest worker's E-step,
+    # and never less than all the CPU time shared out over the cores (one per
+    # worker and one for the client, as many as the machine has)
+    print("\n| engine | CPU s / iteration: client (of which M-step) | each worker | "
+          "E-step CPU over in process | idle estimate vs in process |")
+    print("|---|---|---|---|---|")
+    base_cpu = statistics.median(c[0] for c in cpu["in process"])
+    base_e = base_cpu - statistics.median(c[4] for c in cpu["in process"])
+    for name, n in zip(names, [0] + counts):
+        client = statistics.median(c[0] for c in cpu[name])
+        m_cpu = statistics.median(c[4] for c in cpu[name])
+        if not n:
+            print(f"| {name} | {client:.1f} ({m_cpu:.1f}) | - | 1.00x | 1.00x |")
+            continue
+        each = [statistics.median(c[1][k] for c in cpu[name]) for k in range(n)]
+        sched = [c[2] for c in cpu[name] if c[2] is not None]
+        total = client + sum(each) + (statistics.median(sched) if sched else 0.0)
+        cores = min(os.cpu_count() or 1, n + 1)     # the workers' and the client's
+        idle = max(max(each) + m_cpu, total / cores)
+        print(f"| {name} | {client:.1f} ({m_cpu:.1f}) | {' / '.join(f'{v:.1f}' for v in each)}"
+              f" | {sum(each) / base_e:.2f}x | {base_cpu / idle:.2f}x |")
     print(f"\nbit-identical accumulators on every engine and repeat; load average "
           f"{min(loads):.2f} to {max(loads):.2f} at the iterations' starts, "
           f"{os.getloadavg()[0]:.2f} at the end")

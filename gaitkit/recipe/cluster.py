@@ -131,6 +131,14 @@ def _run_task(fn, name, *args):
         raise GaitkitError(f"{where}: {exc}") from None
 
 
+#: Dask settings of the LocalCluster gaitkit starts: the workers' statistical
+#: profiler (a stack sample every 10 ms, holding the GIL) and the scheduler's
+#: work stealing (the tasks are fixed shards of about equal size, queued once)
+#: only cost CPU time on the cores the workers need.
+_LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                         "distributed.scheduler.work-stealing": False}
+
+
 class DaskEngine:
     """Runs tasks on a Dask cluster (a local one, or one given by address).
 
@@ -182,9 +190,14 @@ class DaskEngine:
                 raise GaitkitError(f"cannot reach the Dask scheduler at {self.scheduler} "
                                    f"within {self.timeout:g} s ({exc})") from None
         else:
-            self._cluster = distributed.LocalCluster(
-                n_workers=self.workers, threads_per_worker=1, processes=True,
-                host="127.0.0.1", dashboard_address=None, silence_logs=40)
+            import dask  # optional extra, as distributed above
+
+            # set while the scheduler and the nannies are made: the nannies
+            # hand this configuration to the worker processes they start
+            with dask.config.set(_LOCAL_CLUSTER_CONFIG):
+                self._cluster = distributed.LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", dashboard_address=None, silence_logs=40)
             self._client = distributed.Client(self._cluster, set_as_default=False)
         return self
 

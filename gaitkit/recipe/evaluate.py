@@ -207,8 +207,8 @@ def _summarise(name, per_take, styles_true, styles_pred, timing=None):
     return row
 
 
-def _baseline_name(label, ctx, context):
-    return f"{label} baseline, " + ("current frame" if ctx == 0 else f"{context + 1} frames stacked")
+def _baseline_name(label, ctx):
+    return f"{label} baseline, " + ("current frame" if ctx == 0 else f"{ctx + 1} frames stacked")
 
 
 @dataclass
@@ -306,7 +306,7 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     out_static = scorer.out_static
     tasks = [("reconstructor", name, opts) for name, opts in conditions]
     if baselines:
-        tasks += [("baseline", _baseline_name(label, ctx, context), (label, ctx))
+        tasks += [("baseline", _baseline_name(label, ctx), (label, ctx))
                   for label in ("ridge", "GMR") for ctx in (0, context)]
     shared = _RowContext(model_set, trained_on, stats.mean if stats is not None else None,
                          dict(base_options or {}), test, scorer, in_static,
