@@ -7,8 +7,14 @@ and for the decoder, synthesiser and reconstructor that read it::
     hcompv/                proto, vFloors, macros, hcompv.log
     hinit/, hrest/         <model> and <model>.log per step model
     hmm0/                  hmmdefs (HHEd's merge), hhed.log
-    hmm1/ ... hmmN/        hmmdefs, herest.log, stats (HERest iterations)
-    hmmdefs                the final model set (a copy of hmmN/hmmdefs)
+    hmm1/ ... hmmN/        hmmdefs, herest.log, stats (HERest iterations):
+                           the single-Gaussian round (``mixtures = [1]``)
+    mix2/, mix4/ ...       one folder per further round of the recipe's
+                           ``mixtures`` (``[1, 2, 4]``): hmm0/ (mu.hed, HHEd's
+                           ``MU n`` of the previous round's models, hhed.log),
+                           hmm1/ ... hmmK/ (HERest, as above), hmmdefs (the
+                           round's model set, a copy of hmmK/hmmdefs)
+    hmmdefs                the final model set (a copy of the last round's)
     models.list            the HMM list
     manifest.json          the manifest of the corpus it was trained on
     train_stats.json       frames, mean and std of every dimension over the
@@ -20,12 +26,21 @@ and for the decoder, synthesiser and reconstructor that read it::
 
 Reading (:meth:`ModelDir.load`) checks that the folder is one (with a hint
 when a corpus folder is given instead), and that the models and the
-manifest agree (vector size, parameter kind, step labels).
+manifest agree (vector size, parameter kind, step labels).  It reads the
+final model set, or with ``mixtures=n`` the round of `n` components per
+state.  The rounds are recorded in the folder's ``manifest.json``, key
+``rounds`` (:class:`Round`: components, model file, HERest iterations,
+average log probability per frame, which one is final); a round's folder
+is written under a temporary name and renamed when the round is complete,
+so a folder that was interrupted never holds half a round.
 
 Examples
 --------
 >>> folder = ModelDir("models")                                 # doctest: +SKIP
 >>> model_set, manifest, stats = folder.load()                  # doctest: +SKIP
+>>> [r.mixtures for r in folder.rounds()]                       # doctest: +SKIP
+[1, 2, 4]
+>>> two, _, _ = folder.load(mixtures=2)                         # doctest: +SKIP
 >>> folder.manifest().check_compatible(Manifest.of_corpus("corpus"))  # doctest: +SKIP
 """
 from __future__ import annotations
@@ -44,7 +59,7 @@ from gaitkit.fileio import atomic_write
 from gaitkit.htk.mmf import read_mmf
 from gaitkit.htk.hmmlist import read_hmm_list
 
-__all__ = ["ModelDir", "TrainStats"]
+__all__ = ["ModelDir", "TrainStats", "Round"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +96,50 @@ class TrainStats:
         if len(mean) != len(std):
             raise r.error("std", f"has {len(std)} values, 'mean' {len(mean)}")
         return cls(r.whole("frames", minimum=0), np.array(mean), np.array(std))
+
+
+@dataclass(frozen=True)
+class Round:
+    """One round of the training recipe (an entry of the manifest's ``rounds``).
+
+    Attributes
+    ----------
+    mixtures : int
+        Mixture components per state.
+    model : str
+        The round's model set, relative to the model folder
+        (``hmm3/hmmdefs``, ``mix2/hmmdefs``).
+    herest_iterations : int
+        HERest iterations of the round (after HHEd's ``MU``).
+    log_prob_per_frame : float or None
+        HERest's average log probability per frame of the round's last
+        iteration (None without HERest iterations).
+    final : bool
+        The round whose models are the folder's ``hmmdefs``.
+    """
+
+    mixtures: int
+    model: str
+    herest_iterations: int
+    log_prob_per_frame: float | None
+    final: bool = False
+
+    def to_dict(self) -> dict:
+        return {"mixtures": int(self.mixtures), "model": self.model,
+                "herest_iterations": int(self.herest_iterations),
+                "log_prob_per_frame": self.log_prob_per_frame, "final": bool(self.final)}
+
+    @classmethod
+    def from_fields(cls, r: Fields) -> "Round":
+        final = r.raw("final", False)
+        if not isinstance(final, bool):
+            raise r.error("final", f"expected true/false, found {final!r}")
+        model = r.string("model")
+        if os.path.isabs(model) or ".." in model.replace("\\", "/").split("/"):
+            raise r.error("model", f"expected a path inside the model folder, found {model!r}")
+        return cls(r.whole("mixtures", minimum=1), model,
+                   r.whole("herest_iterations", minimum=0),
+                   r.optional_number("log_prob_per_frame"), final)
 
 
 @dataclass(frozen=True)
@@ -158,6 +217,20 @@ class ModelDir:
         """The model set of ``hmm<i>``."""
         return os.path.join(self.hmm_dir(iteration), self.HMMDEFS)
 
+    def round_dir(self, mixtures: int) -> str:
+        """``mix<n>``: the folder of the round of `mixtures` components (n > 1; the
+        single-Gaussian round is ``hmm0`` ... ``hmmN`` at the top)."""
+        if int(mixtures) < 2:
+            raise UsageError(f"the single-Gaussian round has no mix folder, got {mixtures}")
+        return self.join(f"mix{int(mixtures)}")
+
+    def round_model(self, mixtures: int, iterations: int) -> str:
+        """A round's model set: ``hmm<iterations>/hmmdefs`` of the single-Gaussian
+        round, ``mix<n>/hmmdefs`` of the others."""
+        if int(mixtures) == 1:
+            return self.hmm(iterations)
+        return os.path.join(self.round_dir(mixtures), self.HMMDEFS)
+
     def stamp(self, stage: str) -> str:
         """The record of what `stage` was run with."""
         return self.join(".stamps", stage + ".json")
@@ -199,15 +272,72 @@ class ModelDir:
         return TrainStats.from_dict(load_json(self.train_stats_path, "train statistics"),
                                     self.train_stats_path)
 
-    def model_set(self):
-        """The final model set (``hmmdefs``, with ``models.list`` when present)."""
-        self.check()
+    def rounds(self) -> tuple:
+        """The rounds of the training recipe (:class:`Round`), fewest components
+        first; ``()`` for a folder trained before rounds were recorded.
+
+        Raises
+        ------
+        HTKFormatError
+            A damaged ``rounds`` entry (the message names the file and the key).
+        """
+        manifest = self.manifest()
+        if "rounds" not in manifest.extra:
+            return ()
+        r = Fields({"rounds": json.loads(json.dumps(manifest.extra["rounds"]))},
+                   self.manifest_path)
+        rounds = tuple(Round.from_fields(f) for f in r.objects("rounds"))
+        counts = [x.mixtures for x in rounds]
+        if not rounds or counts != sorted(set(counts)):
+            raise r.error("rounds", f"expected rounds of increasing components, found "
+                                    f"{counts}")
+        if sum(x.final for x in rounds) != 1:
+            raise r.error("rounds", f"expected one final round, found "
+                                    f"{sum(x.final for x in rounds)}")
+        return rounds
+
+    def model_path(self, mixtures: int | None = None) -> str:
+        """The MMF of the final model set (None) or of the round of `mixtures`
+        components per state.
+
+        Raises
+        ------
+        UsageError
+            No such round (the message lists the folder's rounds).
+        """
+        if mixtures is None:
+            self.check()
+            return self.hmmdefs
+        rounds = self.rounds()
+        for r in rounds:
+            if r.mixtures == int(mixtures):
+                return self.hmmdefs if r.final else self.join(r.model)
+        have = (f"it has the rounds {', '.join(str(r.mixtures) for r in rounds)}" if rounds
+                else "it records no rounds (trained with mixtures = [1], or before rounds "
+                     "were recorded): load its final models")
+        raise UsageError(f"{self.path}: no round of {int(mixtures)} mixture component(s) per "
+                         f"state; {have}")
+
+    def model_set(self, mixtures: int | None = None):
+        """The final model set (``hmmdefs``, with ``models.list`` when present), or
+        the round of `mixtures` components per state (:meth:`model_path`)."""
+        path = self.model_path(mixtures)
+        if not os.path.isfile(path):
+            raise UsageError(f"{self.path}: the model file {os.path.relpath(path, self.path)} "
+                             f"of the round of {mixtures} component(s) is missing (train "
+                             f"again)")
         hmm_list = read_hmm_list(self.models_list) if os.path.isfile(self.models_list) \
             else None
-        return read_mmf([self.hmmdefs], hmm_list=hmm_list)
+        return read_mmf([path], hmm_list=hmm_list)
 
-    def load(self):
+    def load(self, mixtures: int | None = None):
         """Models, manifest and training statistics, checked against each other.
+
+        Parameters
+        ----------
+        mixtures : int, optional
+            Load the round of this many components per state (default: the
+            final model set).
 
         Returns
         -------
@@ -218,27 +348,28 @@ class ModelDir:
         Raises
         ------
         UsageError
-            Not a model folder.
+            Not a model folder; no round of `mixtures` components.
         HTKFormatError
             A damaged file; models whose vector size or parameter kind is
             not the manifest's, or without a model for a step label.
         """
         manifest = self.manifest()
-        model_set = self.model_set()
+        model_set = self.model_set(mixtures)
+        mmf = self.model_path(mixtures)
         vec = model_set.options.vec_size
         if vec != manifest.vec_size:
             raise HTKFormatError(f"the models have vector size {vec}, but the model folder's "
                                  f"{self.MANIFEST} has {manifest.vec_size} dimensions "
                                  f"({manifest.n_static} statics, {manifest.parm_kind})",
-                                 self.hmmdefs)
+                                 mmf)
         kind = getattr(model_set.options, "parm_kind", None)
         if kind and str(kind).upper() != manifest.parm_kind.upper():
             raise HTKFormatError(f"the models are of parameter kind {kind}, the model "
-                                 f"folder's {self.MANIFEST} {manifest.parm_kind}", self.hmmdefs)
+                                 f"folder's {self.MANIFEST} {manifest.parm_kind}", mmf)
         missing = [lab for lab in manifest.labels if lab not in model_set.names]
         if missing:
             raise HTKFormatError(f"no model for the step label {missing[0]!r} of the "
-                                 f"model folder's {self.MANIFEST}", self.hmmdefs)
+                                 f"model folder's {self.MANIFEST}", mmf)
         stats = self.train_stats()
         if stats is not None and stats.mean.size != vec:
             raise HTKFormatError(f"key 'mean': {stats.mean.size} values for {vec} dimensions",
@@ -283,6 +414,11 @@ class ModelDir:
 
     def install_final(self, iteration: int) -> None:
         """Copy ``hmm<iteration>/hmmdefs`` to the final ``hmmdefs`` (atomically)."""
-        with open(self.hmm(iteration), "rb") as src, atomic_write(self.hmmdefs, "wb") as dst:
+        self.install_model(self.hmm(iteration))
+
+    def install_model(self, source, target=None) -> None:
+        """Copy the model set `source` to `target` (default the final ``hmmdefs``),
+        atomically."""
+        with open(source, "rb") as src, atomic_write(target or self.hmmdefs, "wb") as dst:
             shutil.copyfileobj(src, dst)
 

@@ -43,7 +43,27 @@ _LIST_ITEMS = {
     ("corpus", "output_joints"): (str, "joint names"),
     ("synthetic", "styles"): (str, "style names"),
     ("train", "pruning"): ((int, float), "numbers"),
+    ("train", "mixtures"): (int, "whole numbers"),
 }
+
+#: The most mixture components per state a recipe may grow (HHEd's MU takes
+#: any count; past this a gait state has a few frames per component).
+MAX_MIXTURES = 64
+
+
+def _check_mixtures(path, value):
+    """``[train] mixtures``: the component counts of the rounds, 1 first,
+    strictly increasing (each round splits the previous one's components)."""
+    if not value or value[0] != 1:
+        raise HTKFormatError(f"[train] mixtures must start with 1 (the single-Gaussian "
+                             f"training every later round splits), got {value!r}", path)
+    for k in range(1, len(value)):
+        if value[k] <= value[k - 1]:
+            raise HTKFormatError(f"[train] mixtures must be increasing, got {value[k]} after "
+                                 f"{value[k - 1]} at position {k + 1}", path)
+    if value[-1] > MAX_MIXTURES:
+        raise HTKFormatError(f"[train] mixtures must be at most {MAX_MIXTURES} components, "
+                             f"got {value[-1]}", path)
 
 
 def default_config() -> dict:
@@ -78,6 +98,11 @@ def _check_type(path, section, key, value, default):
     if choices and value not in choices:
         raise HTKFormatError(f"[{section}] {key} must be one of {', '.join(choices)}, "
                              f"got {value!r}", path)
+    if (section, key) == ("train", "mixtures"):
+        _check_mixtures(path, value)
+    if (section, key) == ("train", "mixture_iterations") and value < -1:
+        raise HTKFormatError(f"[train] mixture_iterations must be -1 (as herest_iterations) "
+                             f"or a number of HERest iterations >= 0, got {value}", path)
 
 
 _TOML_PLACE = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")

@@ -12,6 +12,13 @@ prototype, every stage with its log (``hcompv/ hinit/ hrest/ hmm0/
 hmm1/ ...``), the final ``hmmdefs``, ``models.list``, the corpus'
 ``manifest.json``, ``train_stats.json`` and ``recipe.json``.
 
+With ``mixtures = [1, 2, 4]`` the single-Gaussian models are grown as HTK
+recipes grow them: HHEd ``MU 2 {*.state[2-N].mix}`` then
+``mixture_iterations`` HERest passes, then ``MU 4`` and HERest again, each
+round in its own folder (``mix2/``, ``mix4/``), built under a temporary
+name and renamed when complete.  The manifest's ``rounds`` record every
+round's model and log probability per frame, and which one is final.
+
 Each stage records what it was run with (``.stamps/<stage>.json``): its
 command, settings and the SHA-256 of its input files (parameter files,
 labels, the models it starts from).  A rerun skips a stage whose record
@@ -33,7 +40,7 @@ import numpy as np
 
 from gaitkit.blas import current_threads
 from gaitkit.corpus.manifest import Manifest
-from gaitkit.corpus.modeldir import ModelDir, TrainStats
+from gaitkit.corpus.modeldir import ModelDir, Round, TrainStats
 from gaitkit.decode import hvite, results
 from gaitkit.decode.hvite import HViteOptions
 from gaitkit.decode.results import HResultsOptions
@@ -59,7 +66,7 @@ from gaitkit.train.shards import DEFAULT_SHARD_FRAMES, sharded_e_step
 from gaitkit.warnlog import WarningLog
 
 __all__ = ["train_models", "write_proto", "find_htk_tool", "Backend", "TRAIN_STAGES",
-           "GAITKIT_TOOLS", "run_htk_command"]
+           "GAITKIT_TOOLS", "run_htk_command", "mixture_iterations", "mixture_edit"]
 
 TRAIN_STAGES = ("hcompv", "hinit", "hrest", "hmm0", "herest")
 _HTK_NAMES = {"hcompv": "HCompV", "hinit": "HInit", "hrest": "HRest", "hhed": "HHEd",
@@ -336,6 +343,131 @@ def _run_model_jobs(backend_name, jobs):
     return seconds
 
 
+# -- the mixture rounds (mixtures = [1, 2, 4]) ------------------------------
+def mixture_iterations(train_config: dict) -> int:
+    """HERest iterations after each ``MU`` (``mixture_iterations``; -1 = as
+    ``herest_iterations``)."""
+    n = int(train_config["mixture_iterations"])
+    return int(train_config["herest_iterations"]) if n < 0 else n
+
+
+def mixture_edit(mixtures: int, n_emitting: int) -> str:
+    """HHEd's edit script of a round: ``MU n {*.state[2-N].mix}`` (every
+    emitting state of every model)."""
+    return f"MU {int(mixtures)} {{*.state[2-{int(n_emitting) + 1}].mix}}\n"
+
+
+def _log_prob_per_frame(log_path):
+    """HERest's "average log prob per frame" of a log, or None."""
+    for line in (read_text_or_none(log_path) or "").splitlines():
+        if "average log prob per frame" in line.lower():
+            try:
+                return float(line.split("=")[-1].split()[0])
+            except ValueError:
+                return None
+    return None
+
+
+def _remove_tree(path):
+    if os.path.isdir(path):
+        shutil.rmtree(path)
+
+
+def _mixture_rounds(folder, stages, backend, train_config, *, first_model, std, herest_kw,
+                    inputs, report, tick, engine_name):
+    """Grow the single-Gaussian models `first_model` into the recipe's mixture rounds.
+
+    Each count of ``mixtures`` after the first 1 is one round: HHEd's
+    ``MU n`` of the previous round's model set, then the round's HERest
+    iterations, with the options of the single-Gaussian HERest
+    (`herest_kw`).  A round is built in ``.mix<n>.partial/`` and renamed to
+    ``mix<n>/`` once its last model is written, so an interrupted run
+    leaves no half round (the partial folder, with its logs, is removed by
+    the next run).  A round whose record (``.stamps/mix<n>.json``: the
+    backend, edit script, command lines and the content of its inputs,
+    the previous round's models included) is unchanged is skipped.
+    The rounds run in this process, whatever the engine (gaitkit's HERest
+    has no sharded E-step for mixture states).
+
+    Returns
+    -------
+    list of Round
+        Every round, the single-Gaussian one first; the last is final.
+    """
+    n_first = int(train_config["herest_iterations"])
+    n_iter = mixture_iterations(train_config)
+    # gaitkit's HERest accumulates mixture states in one process only (no
+    # sharded E-step): the rounds run their tools here, on either backend
+    backend = Backend(backend.name, tools=())
+    counts = [int(n) for n in train_config["mixtures"]]
+    rounds = [Round(1, os.path.relpath(first_model, folder.path), n_first,
+                    _log_prob_per_frame(os.path.join(os.path.dirname(first_model),
+                                                     "herest.log")) if n_first else None)]
+    previous = first_model
+    for n in counts[1:]:
+        name = f"mix{n}"
+        edit = mixture_edit(n, int(train_config["states"]))
+
+        def tools(where, previous=previous):
+            hmm = [os.path.join(where, f"hmm{i}") for i in range(n_iter + 1)]
+            hhed_options = HHEdOptions(**std, macro_files=(previous,),
+                                       out_file=os.path.join(hmm[0], "hmmdefs"),
+                                       edit_script=os.path.join(hmm[0], "mu.hed"),
+                                       hmm_list=herest_kw["hmm_list"])
+            herests = [HERestOptions(**herest_kw, stats_file=os.path.join(hmm[i], "stats"),
+                                     macro_files=(os.path.join(hmm[i - 1], "hmmdefs"),),
+                                     out_dir=hmm[i]) for i in range(1, n_iter + 1)]
+            return hmm, hhed_options, herests
+
+        final_dir = folder.round_dir(n)
+        _, hhed_options, herests = tools(final_dir)
+        # the command lines as they read in the round's final folder
+        key = stages.key(name, [backend.name, edit, hhed_options.to_argv()]
+                         + [o.to_argv() for o in herests], inputs + [previous])
+        model = folder.round_model(n, n_iter)
+        if stages.done(name, key, [model]):
+            report["stages"][name] = "skipped"
+            for _ in range(1 + n_iter):
+                tick(name)
+        else:
+            t0 = time.perf_counter()
+            if os.path.exists(folder.stamp(name)):
+                os.remove(folder.stamp(name))       # a stale record never vouches for it
+            partial = folder.join(f".{name}.partial")
+            _remove_tree(partial)
+            hmm, hhed_options, herests = tools(partial)
+            for d in hmm:
+                os.makedirs(d)
+            with atomic_write(hhed_options.edit_script, "w") as f:
+                f.write(edit)
+            steps = [(hhed_options, os.path.join(hmm[0], "hhed.log"))] + [
+                (o, os.path.join(o.out_dir, "herest.log")) for o in herests]
+            for (options, log), out in zip(steps, hmm):
+                backend.run(options, log)
+                written = os.path.join(out, "hmmdefs")
+                if not os.path.isfile(written):
+                    raise GaitkitError(f"{options.TOOL} did not write {written}; see {log}")
+                tick(f"{name}-{os.path.basename(out)}")
+            folder.install_model(os.path.join(hmm[-1], "hmmdefs"),
+                                 os.path.join(partial, folder.HMMDEFS))
+            old = folder.join(f".{name}.old")
+            _remove_tree(old)
+            if os.path.isdir(final_dir):
+                os.rename(final_dir, old)
+            os.rename(partial, final_dir)
+            _remove_tree(old)
+            seconds = time.perf_counter() - t0
+            stages.mark(name, key, seconds, engine_name)
+            report["stages"][name] = round(seconds, 3)
+        rounds.append(Round(n, os.path.relpath(model, folder.path), n_iter,
+                            _log_prob_per_frame(os.path.join(final_dir, f"hmm{n_iter}",
+                                                             "herest.log"))
+                            if n_iter else None))
+        previous = model
+    rounds[-1] = dataclasses.replace(rounds[-1], final=True)
+    return rounds
+
+
 def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=None,
                  engine=None, ship_data=False, shard_frames=DEFAULT_SHARD_FRAMES) -> dict:
     """Train the step models of a prepared corpus (module doc for the layout).
@@ -404,6 +536,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     report = {"backend": backend.name, "engine": engine.describe(), "stages": {}}
     n_iter = int(tc["herest_iterations"])
     total = 3 + 2 * len(labels) + n_iter         # proto, HCompV, HInit+HRest each, HHEd, HERest
+    total += (len(tc["mixtures"]) - 1) * (1 + mixture_iterations(tc))   # MU + HERest a round
     done = [0]
 
     def stage(name, options, inputs, outputs, log, before=None):
@@ -415,6 +548,10 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         else:
             if before:
                 before()
+            if os.path.exists(stages.folder.stamp(name)):
+                # an interrupted rerun (--force) must not leave the old record
+                # vouching for a half-written output
+                os.remove(stages.folder.stamp(name))
             t0 = time.perf_counter()
             backend.run(options, log)
             missing = [o for o in outputs if not os.path.exists(o)]
@@ -519,24 +656,31 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                                 hmm_list=models_list)
         stage(f"hmm{i}", options, params + [mlf, folder.hmm(i - 1)],
               [folder.hmm(i)], os.path.join(d, "herest.log"))
-    folder.install_final(n_iter)
-    log = os.path.join(folder.hmm_dir(n_iter), "herest.log") if n_iter else None
-    if log and os.path.isfile(log):
-        for line in read_text_or_none(log).splitlines():
-            if "average log prob per frame" in line.lower():
-                try:
-                    report["log_prob_per_frame"] = float(line.split("=")[-1].split()[0])
-                except ValueError:
-                    pass
+    # the mixture rounds: HHEd MU n + HERest, one folder per round
+    def tick(name):
+        done[0] += 1
+        if progress:
+            progress(name, done[0], total)
+    rounds = _mixture_rounds(
+        folder, stages, backend, tc, first_model=folder.hmm(n_iter), std=std,
+        herest_kw=dict(common, beam=beam, min_examples=int(tc["min_examples"]),
+                       scripts=(scp,), mlfs=(mlf,), hmm_list=models_list),
+        inputs=params + [mlf, cfg], report=report, tick=tick, engine_name=engine.describe())
+    final_model = folder.join(rounds[-1].model)
+    folder.install_model(final_model)
+    report["rounds"] = [{"mixtures": r.mixtures, "log_prob_per_frame": r.log_prob_per_frame}
+                        for r in rounds]
+    if rounds[-1].log_prob_per_frame is not None:
+        report["log_prob_per_frame"] = rounds[-1].log_prob_per_frame
     train_stats = _train_stats(corpus_dir, train)
     tuning_path = j("tuning.json")
-    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [folder.hmm(n_iter)] + params)
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [final_model] + params)
     if stages.done("tune", tune_key, [tuning_path]):
         with open(tuning_path, encoding="utf-8") as f:
             tuning = json.load(f)
         report["tune"] = "skipped"
     else:
-        tuning = _tune_stage(folder.hmm(n_iter), manifest, corpus_dir, train_stats, report)
+        tuning = _tune_stage(final_model, manifest, corpus_dir, train_stats, report)
         if tuning is not None:
             with atomic_write(tuning_path, "w") as f:
                 json.dump(tuning, f, indent=1)
@@ -545,6 +689,8 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         manifest = dataclasses.replace(manifest, extra={
             **manifest.extra, "tuning": {k: tuning[k] for k in ("shrinkage", "input_deltas",
                                                                "delay_frames", "error_deg")}})
+    manifest = dataclasses.replace(manifest, extra={
+        **manifest.extra, "rounds": [r.to_dict() for r in rounds]})
     folder.write_manifest(manifest)
     folder.write_train_stats(train_stats)
     folder.write_recipe(corpus_dir, config, report, blas_threads=current_threads())

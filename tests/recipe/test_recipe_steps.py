@@ -45,9 +45,13 @@ def test_train_writes_the_model_folder(tiny):
     assert (m / "models.list").read_text().split() == ["L", "R"]
     folder = ModelDir(m)
     written = folder.manifest()
-    # the corpus manifest, and the mapping's leave-one-take-out choice
+    # the corpus manifest, the mapping's leave-one-take-out choice and the
+    # one (single-Gaussian) round
     tuning = dict(written.extra)["tuning"]
-    assert written.to_dict() == dict(tiny.manifest.to_dict(), tuning=tuning)
+    rounds = [{"mixtures": 1, "model": "hmm1/hmmdefs", "herest_iterations": 1,
+               "log_prob_per_frame": json.loads((m / "recipe.json").read_text())
+               ["report"]["log_prob_per_frame"], "final": True}]
+    assert written.to_dict() == dict(tiny.manifest.to_dict(), tuning=tuning, rounds=rounds)
     assert tuning == {k: json.loads((m / "tuning.json").read_text())[k] for k in tuning}
     stats = folder.train_stats()
     n_train = sum(read_param(tiny.param(n)).header.n_samples for n in tiny.takes("train"))
