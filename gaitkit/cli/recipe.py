@@ -31,7 +31,7 @@ from gaitkit.recipe.evaluate import (
 from gaitkit.recipe.evaluate import evaluate as run
 from gaitkit.recipe.reconstruct import reconstruct_file
 from gaitkit.recipe.synthesise import synthesise_labels
-from gaitkit.recipe.train import train_models
+from gaitkit.recipe.train import mixture_iterations, train_models
 from gaitkit.recipe.view import output_format, view_reconstruction, write_test_views
 
 __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
@@ -39,6 +39,24 @@ __all__ = ["train", "decode", "synthesise", "reconstruct", "evaluate", "demo"]
 _config_option = click.option(
     "--config", "config_path", type=click.Path(exists=True, dir_okay=False),
     help="Recipe file (TOML); see recipes/gait-reconstruction/config.toml.")
+
+
+_mixtures_option = click.option(
+    "--mixtures", "mixtures", type=click.IntRange(1, 64), default=None, metavar="N",
+    show_default="the final round",
+    help="Use the model folder's training round of N mixture components per state "
+         "(the recipe's mixtures = [1, 2, 4] keeps every round).")
+
+
+def _mixture_counts(ctx, param, value):
+    """``--mixtures 1,2,4`` as a list of whole numbers (checked by the recipe)."""
+    if value is None:
+        return None
+    try:
+        return [int(v) for v in value.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise click.BadParameter(f"expected whole numbers separated by commas, got "
+                                 f"{value!r}") from None
 
 
 def _recipe_default(section, key):
@@ -144,6 +162,10 @@ def _echo(text):
 @click.option("--iterations", type=click.IntRange(0, 100), default=None,
               show_default=_recipe_default("train", "herest_iterations"),
               help="HERest iterations.")
+@click.option("--mixtures", "mixtures", default=None, metavar="1,2,4", callback=_mixture_counts,
+              show_default=_recipe_default("train", "mixtures"),
+              help="Mixture components per state of each round: after the single "
+                   "Gaussians, HHEd MU n then HERest for each further count.")
 @click.option("--force", is_flag=True, help="Rerun every stage.")
 @click.option("--workers", type=click.IntRange(1, 4096), default=None,
               help="Run HInit/HRest (one task per model) and HERest's shards on a local "
@@ -156,8 +178,8 @@ def _echo(text):
                    "the workers read them from the corpus path.")
 @click.option("--shard-frames", type=click.IntRange(1, None), default=50_000, show_default=True,
               help="Frames per HERest shard (the partition depends on the corpus only).")
-def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, force,
-          workers, scheduler, ship_data, shard_frames):
+def train(corpus_dir, model_dir, config_path, backend, covariance, states, iterations, mixtures,
+          force, workers, scheduler, ship_data, shard_frames):
     """Train the step models of a prepared corpus (HCompV -> HInit -> HRest -> HERest).
 
     The model is the same, byte for byte, in process, with --workers N or on
@@ -167,8 +189,11 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
     Example: gaitkit train out/corpus -o out/models --workers 2
     """
     config = _config(config_path, train={"backend": backend, "covariance": covariance,
-                                         "states": states, "herest_iterations": iterations})
-    n = 3 + 2 * 2 + config["train"]["herest_iterations"]
+                                         "states": states, "herest_iterations": iterations,
+                                         "mixtures": mixtures})
+    tc = config["train"]
+    n = 3 + 2 * 2 + tc["herest_iterations"] + (len(tc["mixtures"]) - 1) * (
+        1 + mixture_iterations(tc))
     bar = Progress("training", n)
     last = [0]
 
@@ -189,6 +214,12 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
           f"{len(ran)} stage(s) run, {len(report['stages']) - len(ran)} unchanged)"
           + (f"; HERest average log prob per frame {report['log_prob_per_frame']:.4f}"
              if "log_prob_per_frame" in report else ""))
+    if len(report["rounds"]) > 1:
+        _echo("gaitkit train: rounds " + ", ".join(
+            f"{r['mixtures']} mix" + (f" {r['log_prob_per_frame']:.4f}"
+                                      if r["log_prob_per_frame"] is not None else "")
+            for r in report["rounds"]) + f" (log prob per frame; the final is "
+            f"{report['rounds'][-1]['mixtures']} mix)")
 
 
 # ---------------------------------------------------------------------- decode
@@ -333,8 +364,9 @@ def _recipe_options(config):
               help="Also write the input beside the reconstruction as an animation "
                    "(.html, .gif or .mp4; see gaitkit view), the decoded steps of --labels "
                    "under it.")
+@_mixtures_option
 def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, labels_path,
-                view_path, **settings):
+                view_path, mixtures, **settings):
     """Reconstruct a take's lower body from its upper body, streamed frame by frame.
 
     The settings default to the recipe file's [decode] and [synthesis].
@@ -345,7 +377,7 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
         output_format(view_path)            # a bad extension fails before any work
     options = _recipe_options(_settings_config(config_path, settings))
     stats = reconstruct_file(model_dir, input_bvh, output_bvh, stats_path=stats_path,
-                             labels_path=labels_path, **options)
+                             labels_path=labels_path, mixtures=mixtures, **options)
     t = stats["timing"]
     _echo(f"gaitkit reconstruct: {t['frames']} frames -> {output_bvh}; streamed per frame "
           f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; whole-file replay "
@@ -374,8 +406,9 @@ def reconstruct(model_dir, input_bvh, output_bvh, config_path, stats_path, label
                    "test takes.")
 @click.option("--view-dir", type=click.Path(file_okay=False), default="views",
               show_default=True, help="Folder of the --view pages (view_<take>.html).")
+@_mixtures_option
 def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_views,
-             view_dir):
+             view_dir, mixtures):
     """The reconstruction metrics table over a corpus' test takes.
 
     The model folder comes first, then the corpus, as for decode.
@@ -393,13 +426,15 @@ def evaluate(model_dir, corpus_dir, config_path, json_path, text_path, quick, n_
     try:
         result = run(corpus_dir, model_dir, conditions=conditions, baselines=e["baselines"],
                      context=e["context"], gmr_components=e["gmr_components"],
-                     base_options=base, progress=lambda name: bar.start(name, _row_cost(name)))
+                     base_options=base, progress=lambda name: bar.start(name, _row_cost(name)),
+                     mixtures=mixtures)
     finally:
         bar.close()
     write_results(result, json_path, text_path)
     _echo(format_table(result).rstrip())
     if n_views:
-        views = write_test_views(view_dir, corpus_dir, model_dir, n_views, options=base)
+        views = write_test_views(view_dir, corpus_dir, model_dir, n_views,
+                                 options=dict(base, mixtures=mixtures))
         _echo(f"views: {len(views)} page(s) in {view_dir}")
 
 

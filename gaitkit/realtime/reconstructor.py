@@ -199,8 +199,15 @@ def corpus_windows(manifest: Manifest) -> tuple:
     return as_windows(manifest.windows())
 
 
-def load_model_dir(model_dir):
+def load_model_dir(model_dir, mixtures=None):
     """Read a model folder written by ``gaitkit train`` (:meth:`ModelDir.load`).
+
+    Parameters
+    ----------
+    model_dir : str or os.PathLike
+    mixtures : int, optional
+        The training round of this many mixture components per state
+        (``mixtures = [1, 2, 4]`` keeps every round); default the final one.
 
     Returns
     -------
@@ -211,7 +218,7 @@ def load_model_dir(model_dir):
         Mean and std of every model dimension over the training data (used
         by the calibration).
     """
-    return ModelDir(model_dir).load()
+    return ModelDir(model_dir).load(mixtures)
 
 
 #: Seconds of input whose mean the decoder's offset calibration takes.
@@ -412,9 +419,10 @@ class Reconstructor:
         self.reset()
 
     @classmethod
-    def from_model_dir(cls, model_dir, **kwargs) -> "Reconstructor":
-        """Build from a ``gaitkit train`` folder (see :func:`load_model_dir`)."""
-        model_set, manifest, stats = load_model_dir(model_dir)
+    def from_model_dir(cls, model_dir, *, mixtures=None, **kwargs) -> "Reconstructor":
+        """Build from a ``gaitkit train`` folder (see :func:`load_model_dir`; `mixtures`
+        picks a training round)."""
+        model_set, manifest, stats = load_model_dir(model_dir, mixtures)
         if stats is not None:
             kwargs.setdefault("train_mean", stats.mean)
         return cls(model_set, manifest, **kwargs)

@@ -207,7 +207,8 @@ def _summarise(name, per_take, styles_true, styles_pred, timing=None):
 
 
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
-             context=4, gmr_components=8, base_options=None, progress=None) -> dict:
+             context=4, gmr_components=8, base_options=None, progress=None,
+             mixtures=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -230,6 +231,9 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
         Options common to every reconstructor row (e.g. the recipe's).
     progress : callable, optional
         ``progress(name)`` before each row.
+    mixtures : int, optional
+        The model folder's training round of this many mixture components
+        per state (default: its final models).
 
     Returns
     -------
@@ -238,7 +242,7 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     """
     corpus_dir = os.fspath(corpus_dir)
     folder = ModelDir(model_dir)
-    model_set, trained_on, stats = folder.load()
+    model_set, trained_on, stats = folder.load(mixtures)
     corpus = Manifest.of_corpus(corpus_dir)
     trained_on.check_compatible(corpus, model=folder.path, corpus=corpus_dir)
     train = load_takes(corpus_dir, corpus, "train")

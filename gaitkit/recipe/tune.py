@@ -58,7 +58,9 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
     Parameters
     ----------
     model_set : ModelSet
-        Single-stream models (full covariance).
+        Single-stream models (full covariance), of one Gaussian or a
+        mixture per state (each component re-estimated from its share of
+        the frames: :func:`_fold_components`).
     takes : list of ndarray, shape (T_i, vec_size)
     alignments : list of list of (str, int)
         Per take, per frame, the (model, HTK state number).
@@ -85,6 +87,10 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
         states = []
         for i, state in enumerate(hmm.states):
             rows = frames.get((hmm.name, i + 2), [])
+            if len(state.streams) == 1 and len(state.streams[0].mixtures) > 1:
+                states.append(State([Stream(_fold_components(state.streams[0].mixtures,
+                                                             rows, need))]))
+                continue
             g = state_gaussian(state)
             if len(rows) >= need:
                 y = np.asarray(rows)
@@ -95,6 +101,41 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
             states.append(State([Stream([Mixture(1.0, g)])]))
         hmms[hmm.name] = HMM(hmm.name, states, np.asarray(hmm.trans_mat))
     return ModelSet(model_set.options, hmms)
+
+
+def _fold_components(mixtures, rows, need):
+    """A mixture state's components re-estimated from its aligned frames `rows`.
+
+    Each frame is shared among the components by the trained posterior
+    (one E-step: the component weights times their likelihoods); a
+    component whose share of the frames reaches `need` gets the weighted
+    mean and covariance, the others keep their trained Gaussian.  The
+    weights stay the trained ones (the mapping regresses with the means
+    and covariances).
+    """
+    if not rows:
+        return [Mixture(m.weight, m.gaussian) for m in mixtures]
+    y = np.asarray(rows)
+    weights = np.array([m.weight for m in mixtures], dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        log_w = np.log(weights)
+    log_p = np.stack([lw + m.gaussian.log_likelihood(y) if np.isfinite(lw)
+                      else np.full(len(y), -np.inf)
+                      for lw, m in zip(log_w, mixtures)], axis=1)
+    log_p -= log_p.max(axis=1, keepdims=True)
+    post = np.exp(log_p)
+    post /= post.sum(axis=1, keepdims=True)
+    out = []
+    for k, m in enumerate(mixtures):
+        g = m.gaussian
+        share = post[:, k]
+        if share.sum() >= need:
+            mean = share @ y / share.sum()
+            cov = np.cov(y, rowvar=False, aweights=share)
+            cov += np.diag(1e-3 * np.diag(g.covariance()))
+            g = Gaussian.from_covariance(mean, cov)
+        out.append(Mixture(m.weight, g))
+    return out
 
 
 def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,

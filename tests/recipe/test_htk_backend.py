@@ -92,6 +92,34 @@ def test_htk_backend_trains_the_same_models(corpus, fake_htk):
             np.testing.assert_array_equal(sa.gaussian.variance, sb.gaussian.variance)
 
 
+def test_htk_backend_runs_the_mixture_rounds_with_the_same_command_lines(corpus, fake_htk):
+    cfg = _config()
+    cfg["train"]["mixtures"] = [1, 2]
+    train_models(corpus / "corpus", corpus / "mix_gaitkit", cfg)
+    cfg["train"]["backend"] = "htk"
+    train_models(corpus / "corpus", corpus / "mix_htk", cfg)
+    for log in ("hmm0/hhed.log", "hmm1/herest.log"):
+        ran = (corpus / "mix_htk" / "mix2" / log).read_text().splitlines()[0]
+        assert ran.startswith(("HHEd -A -D -T 1 -H ", "HERest -A -D -T 1 -C "))
+        # the same command line as the gaitkit backend's, in its own folder
+        assert ran.replace("mix_htk", "mix_gaitkit") == \
+            (corpus / "mix_gaitkit" / "mix2" / log).read_text().splitlines()[0]
+    assert (corpus / "mix_htk" / "mix2" / "hmm0" / "hmmdefs").read_bytes().replace(
+        b"mix_htk", b"mix_gaitkit") == \
+        (corpus / "mix_gaitkit" / "mix2" / "hmm0" / "hmmdefs").read_bytes()
+    a = read_mmf([corpus / "mix_gaitkit" / "hmmdefs"])
+    b = read_mmf([corpus / "mix_htk" / "hmmdefs"])
+    for name in ("L", "R"):
+        np.testing.assert_array_equal(a[name].trans_mat, b[name].trans_mat)
+        for sa, sb in zip(a[name].states, b[name].states):
+            ma, mb = sa.streams[0].mixtures, sb.streams[0].mixtures
+            assert len(ma) == len(mb) == 2
+            for x, y in zip(ma, mb):
+                assert x.weight == y.weight
+                np.testing.assert_array_equal(x.gaussian.mean, y.gaussian.mean)
+                np.testing.assert_array_equal(x.gaussian.variance, y.gaussian.variance)
+
+
 def test_htk_backend_decodes_with_hparse_and_hvite(corpus, fake_htk):
     models = corpus / "models_gaitkit"
     if not (models / "hmmdefs").exists():
