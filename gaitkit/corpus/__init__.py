@@ -15,9 +15,9 @@ from gaitkit.corpus.columns import (Column, column_unit, parse_column, rotation_
 from gaitkit.corpus.manifest import (CORPUS_LISTS, MANIFEST_FORMAT, MANIFEST_NAME,
                                      MANIFEST_VERSION, CorpusTake, Dimension, ExcludedTake,
                                      FailedInput, IncompatibleCorpusError, Manifest)
-from gaitkit.corpus.modeldir import ModelDir, TrainStats
+from gaitkit.corpus.modeldir import ModelDir, Round, TrainStats
 
 __all__ = ["Manifest", "CorpusTake", "ExcludedTake", "FailedInput", "Dimension",
-           "IncompatibleCorpusError", "ModelDir", "TrainStats", "Column", "parse_column",
+           "IncompatibleCorpusError", "ModelDir", "Round", "TrainStats", "Column", "parse_column",
            "split_column", "column_unit", "rotation_joints", "MANIFEST_NAME",
            "MANIFEST_FORMAT", "MANIFEST_VERSION", "CORPUS_LISTS"]

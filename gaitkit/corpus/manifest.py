@@ -36,7 +36,9 @@ and, derived from those and checked on reading: ``frame_rate``,
 ``dimensions`` (name, joint, axis, block kind and group of every
 dimension) and ``mask`` (input / output dimensions, of the statics and of
 all blocks).  Any other top-level key (``synthetic``: the walker's
-settings) is kept as :attr:`Manifest.extra`.
+settings; in a model folder's copy, ``tuning``, the mapping's shrinkage,
+and ``rounds``, the training rounds of :class:`~gaitkit.corpus.modeldir.Round`)
+is kept as :attr:`Manifest.extra`.
 
 Reading checks every key's type and the derived keys against the others;
 an error names the file and the key (``manifest.json: key
