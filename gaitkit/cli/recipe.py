@@ -214,12 +214,13 @@ def train(corpus_dir, model_dir, config_path, backend, covariance, states, itera
           f"{len(ran)} stage(s) run, {len(report['stages']) - len(ran)} unchanged)"
           + (f"; HERest average log prob per frame {report['log_prob_per_frame']:.4f}"
              if "log_prob_per_frame" in report else ""))
-    if len(report["rounds"]) > 1:
-        _echo("gaitkit train: rounds " + ", ".join(
-            f"{r['mixtures']} mix" + (f" {r['log_prob_per_frame']:.4f}"
-                                      if r["log_prob_per_frame"] is not None else "")
-            for r in report["rounds"]) + f" (log prob per frame; the final is "
-            f"{report['rounds'][-1]['mixtures']} mix)")
+    rounds = report["rounds"]
+    if len(rounds) > 1:
+        _echo(f"gaitkit train: mixture rounds of {', '.join(str(r['mixtures']) for r in rounds)} "
+              f"components per state (the final {rounds[-1]['mixtures']} in hmmdefs); HERest "
+              f"log prob per frame " + ", ".join(
+                  "-" if r["log_prob_per_frame"] is None else f"{r['log_prob_per_frame']:.4f}"
+                  for r in rounds))
 
 
 # ---------------------------------------------------------------------- decode
