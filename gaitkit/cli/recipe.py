@@ -45,7 +45,9 @@ _mixtures_option = click.option(
     "--mixtures", "mixtures", type=click.IntRange(1, 64), default=None, metavar="N",
     show_default="the final round",
     help="Use the model folder's training round of N mixture components per state "
-         "(the recipe's mixtures = [1, 2, 4] keeps every round).")
+         "(the recipe's mixtures = [1, 2, 4] keeps every round). The tuned shrinkage "
+         "is the final round's: set the recipe's [synthesis] shrinkage to compare "
+         "rounds.")
 
 
 def _mixture_counts(ctx, param, value):

@@ -62,6 +62,7 @@ from gaitkit.train.hcompv import HCompVOptions
 from gaitkit.train.herest import HERestOptions
 from gaitkit.train.hinit import HInitOptions
 from gaitkit.train.hrest import HRestOptions
+from gaitkit.train.mixture import MINMIX
 from gaitkit.train.shards import DEFAULT_SHARD_FRAMES, sharded_e_step
 from gaitkit.warnlog import WarningLog
 
@@ -315,8 +316,11 @@ def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
     None where it cannot run (diagonal models, fewer than two training takes)."""
     model_set = read_mmf([mmf_path])
     n_train = len(manifest.takes_of("train"))
+    # a defunct mixture component (weight <= MINMIX, as HERest leaves one that
+    # lost its occupancy) keeps a placeholder diagonal Gaussian: it is no part
+    # of the mapping
     full = all(m.gaussian.is_full for h in model_set for st in h.states
-               for sm in st.streams for m in sm.mixtures)
+               for sm in st.streams for m in sm.mixtures if m.weight > MINMIX)
     if n_train < 2 or not full:
         report["tune"] = "not run (needs full covariances and two training takes)"
         return None

@@ -35,6 +35,7 @@ from gaitkit.htk.param import read_param
 from gaitkit.realtime.reconstructor import Reconstructor
 from gaitkit.recipe.evaluate import TakeScorer, take_style
 from gaitkit.synth.mapping import state_gaussian
+from gaitkit.train.mixture import MINMIX
 
 __all__ = ["SHRINKAGE_GRID", "choose_shrinkage", "fold_model_set"]
 
@@ -116,12 +117,9 @@ def _fold_components(mixtures, rows, need):
     if not rows:
         return [Mixture(m.weight, m.gaussian) for m in mixtures]
     y = np.asarray(rows)
-    weights = np.array([m.weight for m in mixtures], dtype=np.float64)
-    with np.errstate(divide="ignore"):
-        log_w = np.log(weights)
-    log_p = np.stack([lw + m.gaussian.log_likelihood(y) if np.isfinite(lw)
-                      else np.full(len(y), -np.inf)
-                      for lw, m in zip(log_w, mixtures)], axis=1)
+    # a defunct component (weight <= MINMIX) takes no frame and keeps its placeholder
+    log_p = np.stack([np.log(m.weight) + m.gaussian.log_likelihood(y) if m.weight > MINMIX
+                      else np.full(len(y), -np.inf) for m in mixtures], axis=1)
     log_p -= log_p.max(axis=1, keepdims=True)
     post = np.exp(log_p)
     post /= post.sum(axis=1, keepdims=True)

@@ -253,6 +253,11 @@ def test_fold_re_estimates_each_component_from_its_share_of_the_frames():
     few = _fold_components(trained, list(a), need=3)
     assert few[1].gaussian is trained[1].gaussian
     assert _fold_components(trained, [], need=3)[0].gaussian is trained[0].gaussian
+    # a defunct component (weight 0, a diagonal placeholder) takes no frame
+    defunct = [*trained, Mixture(0.0, Gaussian.diagonal(np.zeros(2), np.ones(2)))]
+    fold = _fold_components(defunct, list(np.vstack([a, b])), need=3)
+    assert fold[2].gaussian is defunct[2].gaussian and fold[2].weight == 0.0
+    np.testing.assert_allclose(fold[1].gaussian.mean, b.mean(axis=0), atol=1e-9)
 
 
 def test_train_cli_grows_full_mixtures_and_tunes_the_final_round(tiny, tmp_path):
