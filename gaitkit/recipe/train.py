@@ -501,8 +501,10 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
     Returns
     -------
     dict
-        What was run: per stage its seconds (or "skipped") and the final
-        HERest log probability per frame when the log gives it.
+        What was run: per stage its seconds (or "skipped"; a mixture round
+        is one stage, ``mix<n>``), the final HERest log probability per
+        frame when the log gives it, and ``rounds``: per round its
+        ``mixtures`` and ``log_prob_per_frame``.
     """
     config = config or load_config()
     tc = config["train"]
