@@ -163,6 +163,14 @@ def test_a_rerun_skips_every_round_and_a_new_setting_reruns_only_the_rounds(tiny
     assert [r.mixtures for r in ModelDir(models).rounds()] == [1]
     with pytest.raises(UsageError, match="no round of 2 .*it has the rounds 1$"):
         ModelDir(models).load(mixtures=2)
+    # a round without HERest: the split models, and no log prob to record
+    split = train_models(tiny.corpus, models, train_config(covariance="diag", mixtures=[1, 2],
+                                                           mixture_iterations=0))
+    assert split["rounds"][-1] == {"mixtures": 2, "log_prob_per_frame": None}
+    assert "log_prob_per_frame" not in split        # the final round ran no HERest
+    assert (models / "mix2" / "hmmdefs").read_bytes() == \
+        (models / "mix2" / "hmm0" / "hmmdefs").read_bytes()
+    assert not (models / "mix2" / "hmm1").exists()
 
 
 def test_an_interrupted_round_leaves_no_half_round(tiny, tmp_path, monkeypatch):
