@@ -48,8 +48,8 @@ from gaitkit.htk.mmf_write import format_mmf, htk_transitions, write_mmf
 __all__ = ["read_mmf", "parse_mmf", "write_mmf", "format_mmf", "load_mmfs", "LoadResult",
            "htk_transitions", "MINMIX"]
 
-#: HTK's smallest mixture weight that is used (and written); lighter
-#: components are dropped when a model set is saved.
+#: HTK's smallest mixture weight that is used: a lighter component is
+#: defunct (not scored), but kept and written, as HTK writes it.
 MINMIX = 1.0e-5
 
 _DUR_KINDS = ("NULLD", "POISSOND", "GAMMAD", "RELD", "GEND")

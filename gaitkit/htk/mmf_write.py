@@ -45,7 +45,6 @@ MACHASHSIZE = 250007
 _LZERO = -1.0e10
 _LSMALL = -0.5e10
 _MINLARG = 2.45e-308
-_MINMIX = 1.0e-5
 _ATOMIC = ("u", "v", "i", "c", "w", "d", "t")
 
 
@@ -307,9 +306,9 @@ class _Writer:
                 o.ints([s])
                 o.nl()
             for m, mix in enumerate(stream.mixtures, 1):
+                # HTK's PutStreamInfo writes every component, a defunct one
+                # (weight <= MINMIX) too: HInit keeps its mean and variance
                 w = float(np.float32(mix.weight))
-                if w <= _MINMIX:
-                    continue
                 if len(stream.mixtures) > 1:
                     o.sym("MIXTURE")
                     o.ints([m])

@@ -24,7 +24,7 @@ from gaitkit.train.stats import parse_update_flags
 
 __all__ = ["TrainOptions", "PrototypeOptions", "update_flags_switch", "check_out_dir",
            "check_covariances", "PrototypeRun", "start_prototype_run", "load_segments",
-           "model_summary", "flag_words", "say_regularised", "refuse_mixtures"]
+           "model_summary", "flag_words", "say_regularised"]
 
 
 def _update_flags(value, tool):
@@ -86,21 +86,6 @@ class PrototypeOptions(TrainOptions):
     MIN_POSITIONAL = 1
     model: str = positional()
     data_files: tuple = positional(rest=True)
-
-
-def refuse_mixtures(hmm, tool) -> None:
-    """Stop with an error naming the state if `hmm` has a mixture state.
-
-    gaitkit's HInit trains single-Gaussian states; mixtures are grown with
-    HHEd ``MU`` and re-estimated with HRest or HERest (HTK's recipe).
-    """
-    for k, state in enumerate(hmm.states):
-        n_mix = [len(s.mixtures) for s in state.streams]
-        if any(n > 1 for n in n_mix):
-            raise GaitkitError(f"{tool}: model {hmm.name!r} state {k + 2} has {max(n_mix)} "
-                               f"mixture components; gaitkit's {tool} trains single-Gaussian "
-                               "states (grow mixtures with HHEd MU and re-estimate them "
-                               "with HRest or HERest)")
 
 
 def check_out_dir(out_dir, tool):

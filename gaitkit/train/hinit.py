@@ -17,6 +17,34 @@ The algorithm (HTK's, fixtures README quirks 5 and 6):
 
 The default minimum variance, without a ``varFloor1`` macro, is 1e-2
 (HInit's ``-v``).
+
+A model whose states have several mixture components (one stream) is
+trained as HTK 3.4.1's HInit does (:func:`uniform_mixtures` and the
+iterations of ``_hinit_mixtures``):
+
+* the uniform segmentation's frames of a state are split by HTK's linear
+  clustering (:mod:`gaitkit.train.kmeans`) into one cluster per
+  component: weights ``size / frames``, the cluster means and
+  covariances (a full covariance's floor lands on the diagonal of its
+  *inverse*, as in HTK); the weights are then floored (``-w``) and
+  renormalised;
+* each iteration Viterbi-aligns the segments with the mixture output
+  ``log sum_m w_m N_m`` (components of weight above MINMIX) and gives
+  every frame to the component of its state with the highest ``log N``
+  (weights not counted, zero-weight components included), computed in
+  float32 in HTK's order (:func:`~gaitkit.train.mixture.htk_log_likelihoods`);
+* the update: weights ``frames of m / frames of the state`` (no MINMIX
+  rounding), floored at ``-w`` times MINMIX; means and covariances of the
+  components that got frames (a component with none keeps them, weight
+  0; :attr:`HInitResult.empty`); transitions renormalised per row.
+  Parameters are held in float32 between iterations, as HTK holds them.
+
+A state with no frame aligned is an error (HTK's "UpWeights: zero occ"),
+so is a state whose frames cannot make clusters of three frames each, and
+a full-covariance component with no more frames than dimensions (its
+covariance is singular; HTK stops with "CovInvert: not invertible").  A
+covariance from more frames that is too ill-conditioned to be written
+is regularised, as for single Gaussians (HTK stops there as well).
 """
 from __future__ import annotations
 
@@ -29,15 +57,18 @@ from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
 from gaitkit.htk.args import switch
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, refuse_mixtures, say_regularised, start_prototype_run, \
+    load_segments, model_summary, say_regularised, start_prototype_run, \
     update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi
+from gaitkit.train.kmeans import flat_cluster
+from gaitkit.train.mixture import MINMIX, htk_log_likelihoods
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.covariance import invert_covariance, regularised_message
-from gaitkit.train.update import update_model_set
+from gaitkit.train.update import UpdateReport, update_gaussian, update_model_set, \
+    update_transitions
 
-__all__ = ["HInitResult", "uniform_states", "uniform_segmentation", "hinit",
-           "DEFAULT_MIN_VAR", "HInitOptions", "run"]
+__all__ = ["HInitResult", "uniform_states", "uniform_segmentation", "uniform_mixtures",
+           "hinit", "DEFAULT_MIN_VAR", "HInitOptions", "run"]
 
 #: HInit's default minimum variance (``-v``) when no varFloor1 is loaded.
 DEFAULT_MIN_VAR = 1e-2
@@ -65,6 +96,10 @@ class HInitResult:
         Parameter updates applied (the uniform segmentation not counted).
     regularised : list of (str, float)
         Full covariances that needed a ridge, with its scale.
+    empty : list of (int, str)
+        Mixture components that were no frame's best component in an
+        update (the update's number, the component): left unchanged, and
+        weight 0 with ``w``.
     """
     avg_log_probs: list = field(default_factory=list)
     changes: list = field(default_factory=list)
@@ -72,6 +107,7 @@ class HInitResult:
     iterations: int = 1
     updates: int = 0
     regularised: list = field(default_factory=list)
+    empty: list = field(default_factory=list)
 
 
 def uniform_states(length: int, n_emitting: int) -> np.ndarray:
@@ -158,8 +194,8 @@ def uniform_segmentation(hmm, segments, *, var_floor, flags=frozenset("mvt"),
 
 
 def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-4,
-          flags=frozenset("tmvw"), min_segments=3, uniform=True, echo=None,
-          tool="HInit", label=None) -> HInitResult:
+          flags=frozenset("tmvw"), min_segments=3, uniform=True, weight_floor=0.0,
+          echo=None, tool="HInit", label=None) -> HInitResult:
     """Run HInit on the single model `name` of `model_set` (updated in place).
 
     Parameters
@@ -180,6 +216,8 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         ``-m``: fewer segments is an error, as in HTK.
     uniform : bool
         Start with the uniform segmentation (HInit does for a new model).
+    weight_floor : float
+        ``-w``: the mixture weight floor in units of MINMIX (1e-5).
     echo : callable(str), optional
         Receives the trace lines (HTK's ``-T 1`` output).
     label : str, optional
@@ -191,7 +229,9 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         Fewer than `min_segments` segments.
     """
     hmm = model_set[name]
-    refuse_mixtures(hmm, tool)
+    mixtures = _has_mixtures(hmm)
+    if mixtures:
+        _check_mixture_model(hmm, tool)
     if var_floor is None:
         var_floor = DEFAULT_MIN_VAR
     if len(segments) < min_segments:
@@ -200,6 +240,12 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
                            f"(at least {min_segments} needed, -m)")
     say = echo or (lambda s: None)
     result = HInitResult()
+    if mixtures:
+        # HTK holds the floor in float32: MINMIX * f
+        floor32 = float(np.float32(MINMIX * weight_floor))
+        return _hinit_mixtures(hmm, segments, result, var_floor=var_floor, max_iter=max_iter,
+                               epsilon=epsilon, flags=flags, weight_floor=floor32,
+                               uniform=uniform, say=say, tool=tool)
     if uniform:
         result.regularised += uniform_segmentation(hmm, segments, var_floor=var_floor,
                                                    flags=flags, tool=tool)
@@ -253,6 +299,338 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     return result
 
 
+# ------------------------------------------------------------ mixture states
+
+def _has_mixtures(hmm) -> bool:
+    return any(len(stream.mixtures) > 1 for state in hmm.states for stream in state.streams)
+
+
+def _check_mixture_model(hmm, tool):
+    """One stream per state and one covariance kind within each state (HTK 2123)."""
+    for k, state in enumerate(hmm.states):
+        if len(state.streams) != 1:
+            raise GaitkitError(f"{tool}: model {hmm.name!r} state {k + 2} has "
+                               f"{len(state.streams)} streams; gaitkit's {tool} trains "
+                               "one stream")
+        kinds = {mix.gaussian.is_full for mix in state.streams[0].mixtures}
+        if len(kinds) != 1:
+            raise GaitkitError(f"{tool}: model {hmm.name!r} state {k + 2} mixes diagonal "
+                               "and full-covariance components")
+
+
+def _floor_mixes(weights, floor):
+    """HInit's FloorMixes: weights at or below `floor` raised to it, the others
+    scaled so that all sum to one (float32, as HTK holds them).
+
+    With a zero floor this only renormalises (HInit applies it after the
+    uniform segmentation whatever ``-w`` is).
+    """
+    w = np.asarray(weights, dtype=np.float64).astype(np.float32)
+    floor32 = np.float32(floor)
+    low = ~(w > floor32)
+    f_sum = np.float32(0.0)
+    total = np.float32(0.0)
+    for m in range(w.size):                       # HTK's float32 running sums
+        if low[m]:
+            f_sum = np.float32(f_sum + floor32)
+        else:
+            total = np.float32(total + w[m])
+    if float(f_sum) > 1.0:
+        raise GaitkitError(f"HInit -w: the weight floor {float(floor32):g} times "
+                           f"{int(low.sum())} components is more than 1")
+    w[low] = floor32
+    if total > 0:
+        scale = np.float32((1.0 - float(f_sum)) / float(total))
+        w[~low] = (w[~low] * scale).astype(np.float32)
+    return w.astype(np.float64)
+
+
+def _check_full_frames(frames, dim, part, tool):
+    """A full covariance from no more frames than dimensions is singular: stop."""
+    if frames <= dim:
+        raise GaitkitError(
+            f"{tool}: {part}: {frames} frames for a {dim}-dim full covariance, which is "
+            "therefore singular (HTK's HInit stops here too: 'CovInvert: not "
+            "invertible'); use fewer mixture components or diagonal covariances, or grow "
+            "the mixtures with HHEd MU and HERest")
+
+
+def _round_as_htk(g):
+    """Hold `g`'s parameters in float32 as HTK does between iterations."""
+    g.mean = g.mean.astype(np.float32).astype(np.float64)
+    if g.is_full:
+        g.inv_covar = g.inv_covar.astype(np.float32).astype(np.float64)
+    else:
+        g.variance = g.variance.astype(np.float32).astype(np.float64)
+    g.gconst = None
+    g.gconst = g.compute_gconst()
+
+
+def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weight_floor=0.0,
+                     tool="HInit"):
+    """Step 1 of HInit for a model with mixture states (in place).
+
+    Each state's frames of the uniform segmentation (segment by segment, in
+    frame order) are split into as many clusters as the state has
+    components by HTK's linear clustering (:func:`gaitkit.train.kmeans.
+    flat_cluster`); component ``m`` takes cluster ``m``'s share of the
+    frames as its weight (``w``), its centre as mean (``m``) and its
+    covariance (``v``): diagonal variances floored by `var_floor`; a full
+    covariance is inverted and, as HTK does here, the floor is applied to
+    the diagonal of the *inverse*.  The weights are then floored
+    (:func:`_floor_mixes`, `weight_floor` already times MINMIX).
+
+    Returns the list of regularised components (full covariance).
+
+    Raises
+    ------
+    GaitkitError
+        A state with fewer frames than components, or whose frames cannot
+        be split into clusters of at least 3 frames (HTK fails too).
+    """
+    e = len(hmm.states)
+    pools = [[] for _ in range(e)]
+    for seg in segments:
+        st = uniform_states(seg.shape[0], e)
+        for k in range(e):
+            pools[k].append(seg[st == k])
+    regularised = []
+    for k, state in enumerate(hmm.states):
+        mixes = state.streams[0].mixtures
+        x = np.concatenate(pools[k]).astype(np.float64)
+        full = mixes[0].gaussian.is_full
+        where = f"{hmm.name}[{k + 2}]"
+        clusters = flat_cluster(x, len(mixes), full=full, where=f"{tool}: {where}")
+        floor = None if var_floor is None else np.broadcast_to(
+            np.asarray(var_floor, dtype=np.float64), (x.shape[1],))
+        for m, mix in enumerate(mixes):
+            g = mix.gaussian
+            if "w" in flags:
+                mix.weight = float(np.float32(clusters.sizes[m] / x.shape[0]))
+            if "m" in flags:
+                g.mean = clusters.centres[m].copy()
+            if "v" in flags:
+                cov = clusters.covariances[m]
+                if full:
+                    part = f"{where} mix {m + 1}"
+                    _check_full_frames(int(clusters.sizes[m]), g.dim, part, tool)
+                    try:
+                        inv, ridge = invert_covariance(cov, floor)
+                    except np.linalg.LinAlgError:
+                        raise GaitkitError(
+                            f"{tool}: {part}: the covariance of {clusters.sizes[m]} frames "
+                            "cannot be inverted even when regularised") from None
+                    if ridge:
+                        regularised.append((part, ridge))
+                        warnings.warn(regularised_message(
+                            tool, part, ridge, floor_given=floor is not None,
+                            frames=int(clusters.sizes[m]), dims=g.dim),
+                            GaitkitWarning, stacklevel=3)
+                    if floor is not None:
+                        d = np.diag(inv).copy()
+                        inv[np.diag_indices_from(inv)] = np.where(d < floor, floor, d)
+                    g.inv_covar = inv
+                else:
+                    g.variance = cov if floor is None else np.where(cov < floor, floor, cov)
+            _round_as_htk(g)
+        for mix, w in zip(mixes, _floor_mixes([mix.weight for mix in mixes], weight_floor)):
+            mix.weight = float(w)
+    return regularised
+
+
+class _MixtureScorer:
+    """The components and states of one model, scored as HTK's HInit does.
+
+    Every component (defunct ones too) is scored with
+    :func:`~gaitkit.train.mixture.htk_log_likelihoods`; a state's output is
+    ``log sum w_m N_m`` over its components with weight above MINMIX (a
+    single-component state: ``log N``, its weight unused).
+    """
+
+    def __init__(self, hmm):
+        self.gaussians, self.cols, self.log_w = [], [], []
+        for state in hmm.states:
+            mixes = state.streams[0].mixtures
+            cols = []
+            for mix in mixes:
+                cols.append(len(self.gaussians))
+                self.gaussians.append(mix.gaussian)
+            self.cols.append(np.asarray(cols, dtype=np.intp))
+            if len(mixes) == 1:
+                self.log_w.append(np.zeros(1))
+            else:
+                w = np.array([np.float32(mix.weight) for mix in mixes], dtype=np.float64)
+                with np.errstate(divide="ignore"):
+                    self.log_w.append(np.where(w > MINMIX, np.log(np.maximum(w, MINMIX)),
+                                               -np.inf))
+
+    def score(self, x):
+        """(component log N, shape (T, G); state log b, shape (T, E))."""
+        log_comp = htk_log_likelihoods(self.gaussians, x)
+        log_b = np.empty((x.shape[0], len(self.cols)))
+        for k, (cols, log_w) in enumerate(zip(self.cols, self.log_w)):
+            a = log_comp[:, cols] + log_w
+            top = a.max(axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                log_b[:, k] = top + np.log(np.exp(a - top[:, None]).sum(axis=1))
+        return log_comp, log_b
+
+
+@dataclass
+class _MixtureCounts:
+    """Hard counts of one iteration: frames per state and component, sums."""
+    trans: np.ndarray
+    state_occ: np.ndarray
+    comp_occ: list
+    ref_mean: list
+    sum_x: list
+    sum_xx: list
+
+    @classmethod
+    def zeros(cls, hmm):
+        comp_occ, ref, sx, sxx = [], [], [], []
+        for state in hmm.states:
+            mixes = state.streams[0].mixtures
+            means = np.stack([mix.gaussian.mean for mix in mixes]).astype(np.float64)
+            m_n, n = means.shape
+            full = mixes[0].gaussian.is_full
+            comp_occ.append(np.zeros(m_n))
+            ref.append(means)
+            sx.append(np.zeros((m_n, n)))
+            sxx.append(np.zeros((m_n, n, n)) if full else np.zeros((m_n, n)))
+        n_states = hmm.num_states
+        return cls(np.zeros((n_states, n_states)), np.zeros(len(hmm.states)),
+                   comp_occ, ref, sx, sxx)
+
+
+def _count_segment(counts, x, states, log_comp, scorer):
+    """Add one aligned segment: each frame to its state and its best component.
+
+    The best component is the one of highest ``log N`` (weights not
+    counted, defunct components included; the first of equal ones), as
+    HInit's FindBestMixes chooses it.
+    """
+    for k, cols in enumerate(scorer.cols):
+        sel = np.flatnonzero(states == k)
+        if sel.size == 0:
+            continue
+        counts.state_occ[k] += sel.size
+        best = np.argmax(log_comp[np.ix_(sel, cols)], axis=1) if cols.size > 1 \
+            else np.zeros(sel.size, dtype=np.intp)
+        for m in np.unique(best):
+            rows = x[sel[best == m]]
+            z = rows - counts.ref_mean[k][m]
+            counts.comp_occ[k][m] += rows.shape[0]
+            counts.sum_x[k][m] += z.sum(axis=0)
+            if counts.sum_xx[k].ndim == 3:
+                counts.sum_xx[k][m] += z.T @ z
+            else:
+                counts.sum_xx[k][m] += np.sum(z * z, axis=0)
+    e = len(scorer.cols)
+    counts.trans[0, states[0] + 1] += 1.0
+    np.add.at(counts.trans, (states[:-1] + 1, states[1:] + 1), 1.0)
+    counts.trans[states[-1] + 1, e + 1] += 1.0
+
+
+class _TransStats:
+    """What :func:`~gaitkit.train.update.update_transitions` reads."""
+
+    def __init__(self, trans, occ):
+        self.trans, self.occ = trans, occ
+
+
+def _update_mixture_model(hmm, counts, *, flags, var_floor, weight_floor, tool, result):
+    """HInit's UpdateParameters for a model with mixture states (in place).
+
+    Weights (``w``, states with several components): frames of the
+    component over frames of the state, then floored with ``-w``; the
+    means and covariances (``m``, ``v``) of every component that got
+    frames, by the rules of :func:`~gaitkit.train.update.update_gaussian`;
+    a component that got none keeps its mean and covariance and (with
+    ``w``) gets weight 0, which takes it out of the state's output until
+    it is again some frame's best component.  Transitions (``t``): the
+    counts renormalised per row.
+    """
+    report = UpdateReport()
+    seen = set()
+    for k, state in enumerate(hmm.states):
+        mixes = state.streams[0].mixtures
+        if len(mixes) > 1 and "w" in flags:
+            occ32 = np.float32(counts.state_occ[k])
+            if not occ32 > 0:
+                raise GaitkitError(f"{tool}: {hmm.name}[{k + 2}]: no frame was aligned to "
+                                   "the state; its mixture weights cannot be updated "
+                                   "(HTK: UpWeights: zero occ)")
+            x = (counts.comp_occ[k].astype(np.float32) / occ32).astype(np.float32)
+            if weight_floor > 0.0:
+                x = _floor_mixes(x, weight_floor)
+            for mix, value in zip(mixes, x):
+                mix.weight = float(value)
+        if not ({"m", "v"} & flags):
+            continue
+        for m, mix in enumerate(mixes):
+            g = mix.gaussian
+            if id(g) in seen:
+                continue
+            seen.add(id(g))
+            where = f"{hmm.name}[{k + 2}] mix {m + 1}"
+            if counts.comp_occ[k][m] <= 0.0:
+                result.empty.append((result.updates + 1, where))
+                continue
+            if g.is_full and "v" in flags:
+                _check_full_frames(int(counts.comp_occ[k][m]), g.dim, where, tool)
+            update_gaussian(g, where, counts.ref_mean[k][m], counts.comp_occ[k][m],
+                            counts.sum_x[k][m], counts.sum_xx[k][m], flags=flags,
+                            var_floor=var_floor, report=report, tool=tool, stacklevel=4)
+            _round_as_htk(g)
+    if "t" in flags:
+        update_transitions([(hmm, _TransStats(counts.trans, counts.state_occ))],
+                           renormalise=True, report=report, tool=tool, stacklevel=4)
+    result.regularised += report.regularised
+
+
+def _hinit_mixtures(hmm, segments, result, *, var_floor, max_iter, epsilon, flags,
+                    weight_floor, uniform, say, tool):
+    """HInit's segmental k-means on a model with mixture states (in place)."""
+    if uniform:
+        result.regularised += uniform_mixtures(hmm, segments, var_floor=var_floor,
+                                               flags=flags, weight_floor=weight_floor,
+                                               tool=tool)
+    total_p = None
+    it = 1
+    converged = False
+    while not converged and it <= max_iter:
+        scorer = _MixtureScorer(hmm)
+        log_tm = hmm.log_trans_mat()
+        counts = _MixtureCounts.zeros(hmm)
+        new_p = 0.0
+        for seg in segments:
+            x = seg.astype(np.float64)
+            log_comp, log_b = scorer.score(x)
+            lp, states = viterbi(log_b, log_tm)
+            new_p += lp
+            _count_segment(counts, x, states, log_comp, scorer)
+        new_p = float(np.float32(new_p / len(segments)))
+        delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
+        converged = it > 1 and abs(delta) < epsilon
+        if not converged:
+            _update_mixture_model(hmm, counts, flags=flags, var_floor=var_floor,
+                                  weight_floor=weight_floor, tool=tool, result=result)
+            result.updates += 1
+        total_p = new_p
+        result.avg_log_probs.append(new_p)
+        if delta is None:
+            say(f"Iteration {it}: Average LogP ={new_p:12.5f}")
+        else:
+            result.changes.append(delta)
+            say(f"Iteration {it}: Average LogP ={new_p:12.5f}  Change ={delta:12.5f}")
+        it += 1
+    result.converged = converged
+    result.iterations = it
+    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
+    return result
+
+
 # ---------------------------------------------------------------- the tool
 
 @dataclass(frozen=True, kw_only=True)
@@ -278,6 +656,9 @@ class HInitOptions(PrototypeOptions):
         ``-u``: what to update (``tmvw``).
     min_variance : float
         ``-v``: the variance floor without a ``~v varFloor1`` macro.
+    weight_floor : float
+        ``-w``: mixture weights are floored at ``f * MINMIX`` (1e-5) and the
+        others scaled to sum to one (no effect on single-Gaussian states).
     """
     TOOL = "HInit"
     USAGE = "hinit [options] hmm dataFiles..."
@@ -292,6 +673,8 @@ class HInitOptions(PrototypeOptions):
     update_flags: frozenset = update_flags_switch("tmvw")
     min_variance: float = switch("v", DEFAULT_MIN_VAR, types=(float,), low=0.0,
                                  help="minimum variance")
+    weight_floor: float = switch("w", 0.0, types=(float,), low=0.0, high=100000.0,
+                                 help="mixture weight floor, times MINMIX (0)")
 
 
 def run(options: HInitOptions, out=None) -> int:
@@ -332,8 +715,8 @@ def run(options: HInitOptions, out=None) -> int:
         sess.say("Starting Estimation Process")
     result = hinit(ms, name, segs, var_floor=floor, max_iter=options.max_iter,
                    epsilon=options.epsilon, flags=flags, min_segments=options.min_segments,
-                   uniform=options.uniform, echo=sess.say if sess.trace else None,
-                   label=label)
+                   uniform=options.uniform, weight_floor=options.weight_floor,
+                   echo=sess.say if sess.trace else None, label=label)
     say_regularised(sess, result.regularised)
     run_.save_renamed(name, options.output_name)
     sess.finish()

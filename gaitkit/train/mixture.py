@@ -37,7 +37,7 @@ from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["MixturePreparedSet", "MixtureStats", "MixtureAccumulators",
            "accumulate_mixture_utterance", "collect_mixtures", "update_mixtures",
-           "MINMIX"]
+           "MINMIX", "htk_log_likelihoods"]
 
 #: HTK's MINMIX: a component with this weight or less is defunct.
 MINMIX = 1.0e-5
@@ -181,6 +181,56 @@ def _htk_full_log_likelihoods(gaussians, x, chunk=256):
             seq = np.concatenate([off[:, None], (xmm * xmm) * inv_diag], axis=1)
             total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1] + gconst
             out[a:a + chunk, g_col] = (-0.5 * total.astype(np.float64)).astype(f32)
+    return out
+
+
+def htk_log_likelihoods(gaussians, x, chunk=256):
+    """``log N`` of every Gaussian as HTK's ``MOutP`` computes it, in float32.
+
+    Diagonal (``DOutP``): starting from GCONST, ``(x - mu)^2 / var`` is
+    added element by element.  Full (``FOutP``): the off-diagonal products
+    ``(x_i - mu_i)(x_j - mu_j) P_ij`` are added column by column
+    (``j < i``, ``j`` outer), the sum is doubled, GCONST added, then the
+    diagonal terms.  Every operation is float32, on float32 parameters,
+    in HTK's order, so that decisions HTK takes on these values (HInit's
+    best component of a frame) are taken on the same numbers.
+
+    Parameters
+    ----------
+    gaussians : sequence of Gaussian, length G (all diagonal or all full)
+    x : ndarray, shape (T, n)
+
+    Returns
+    -------
+    ndarray, shape (T, G)
+    """
+    f32 = np.float32
+    x32 = np.asarray(x).astype(f32)
+    t_len, n = x32.shape
+    out = np.empty((t_len, len(gaussians)))
+    j, i = np.triu_indices(n, k=1)       # j < i, j-major: HTK's loop order
+    for g_col, g in enumerate(gaussians):
+        mean = g.mean.astype(f32)
+        gconst = f32(g.log_norm())
+        if g.is_full:
+            inv = g.inv_covar.astype(f32)
+            inv_pairs, inv_diag = inv[i, j], np.diag(inv)
+        else:
+            var = g.variance.astype(f32)
+        for a in range(0, t_len, chunk):
+            xmm = x32[a:a + chunk] - mean
+            rows = xmm.shape[0]
+            if g.is_full:
+                terms = (xmm[:, i] * xmm[:, j]) * inv_pairs
+                off = np.add.accumulate(terms, axis=1, dtype=f32)[:, -1] * f32(2) \
+                    if terms.shape[1] else np.zeros(rows, dtype=f32)
+                seq = np.concatenate([off[:, None], np.full((rows, 1), gconst, dtype=f32),
+                                      (xmm * xmm) * inv_diag], axis=1)
+            else:
+                seq = np.concatenate([np.full((rows, 1), gconst, dtype=f32),
+                                      (xmm * xmm) / var], axis=1)
+            total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1]
+            out[a:a + chunk, g_col] = -0.5 * total.astype(np.float64)
     return out
 
 

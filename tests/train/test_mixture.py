@@ -8,7 +8,6 @@ import pytest
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.train.herest import HERestOptions, run
-from gaitkit.train.hinit import hinit
 from gaitkit.train.hrest import hrest
 from gaitkit.train.mixture import (MixturePreparedSet, collect_mixtures, update_mixtures,
                                    _floor_weights)
@@ -152,14 +151,6 @@ def test_herest_refuses_parallel_mode_on_mixtures(fixtures_dir, tmp_path):
          str(root / "lists/models.list"), str(root / "param/USER_D_A/dataset-1_walk_sad_001.htk")])
     with pytest.raises(UsageError, match="mixture models in one process only"):
         run(options, out=io.StringIO())
-
-
-def test_hinit_refuses_mixture_states_by_name():
-    ms = _model_set()
-    segments = [np.zeros((5, 2))] * 3
-    with pytest.raises(GaitkitError, match="HInit: model 'a' state 2 has 2 mixture "
-                                           "components; gaitkit's HInit trains"):
-        hinit(ms, "a", segments)
 
 
 def test_hrest_on_mixtures_never_lowers_the_likelihood():
