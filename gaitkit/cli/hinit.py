@@ -6,9 +6,19 @@ Usage: ``gaitkit hinit [options] hmm dataFiles...``.  Switches as HInit:
 minimum number of segments (3), ``-n`` update the loaded model without
 uniform segmentation, ``-o s`` output model name, ``-u tmvw`` what to update,
 ``-v f`` minimum variance (1e-2; a ``~v varFloor1`` macro replaces it),
-``-B`` binary output, ``-H`` macro files, ``-I`` MLFs, ``-L`` label
+``-w f`` mixture weight floor (``f`` times MINMIX, 1e-5; the other weights
+scaled to sum to one; 0), ``-B`` binary output, ``-H`` macro files, ``-I`` MLFs, ``-L`` label
 directory, ``-X`` label extension, ``-M`` output directory, and the
 standard ``-A -C -D -S -T``.
+
+States with several mixture components are trained as HTK's HInit does:
+the uniform segmentation's frames of a state are split into one cluster
+per component by HTK's linear k-means (weights from the cluster sizes),
+then each Viterbi iteration gives every frame to its state's most likely
+component and re-estimates weights (``w``), means and covariances of each
+component (``-u tmvw``); a component that gets no frame keeps its mean and
+covariance and gets weight 0.  A full-covariance component with no more
+frames than dimensions stops the run with an error (so does HTK's HInit).
 
 For full covariance, a covariance that is singular, or too badly
 conditioned for its inverse to stay positive definite once written to an

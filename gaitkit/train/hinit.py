@@ -503,12 +503,22 @@ class _MixtureCounts:
                    comp_occ, ref, sx, sxx)
 
 
-def _count_segment(counts, x, states, log_comp, scorer):
-    """Add one aligned segment: each frame to its state and its best component.
+def _count_frames(counts, x, states, log_comp, scorer):
+    """Add the aligned frames: each to its state and its best component.
 
     The best component is the one of highest ``log N`` (weights not
     counted, defunct components included; the first of equal ones), as
     HInit's FindBestMixes chooses it.
+
+    Parameters
+    ----------
+    counts : _MixtureCounts
+    x : ndarray, shape (T, n)
+        The frames of all segments.
+    states : ndarray of int, shape (T,)
+        Their aligned emitting state (0-based).
+    log_comp : ndarray, shape (T, G)
+    scorer : _MixtureScorer
     """
     for k, cols in enumerate(scorer.cols):
         sel = np.flatnonzero(states == k)
@@ -526,7 +536,11 @@ def _count_segment(counts, x, states, log_comp, scorer):
                 counts.sum_xx[k][m] += z.T @ z
             else:
                 counts.sum_xx[k][m] += np.sum(z * z, axis=0)
-    e = len(scorer.cols)
+
+
+def _count_transitions(counts, states):
+    """Add one segment's state sequence (entry, steps, exit) to the counts."""
+    e = len(counts.state_occ)
     counts.trans[0, states[0] + 1] += 1.0
     np.add.at(counts.trans, (states[:-1] + 1, states[1:] + 1), 1.0)
     counts.trans[states[-1] + 1, e + 1] += 1.0
@@ -599,17 +613,21 @@ def _hinit_mixtures(hmm, segments, result, *, var_floor, max_iter, epsilon, flag
     total_p = None
     it = 1
     converged = False
+    # all segments scored in one call per iteration, then split
+    frames = np.concatenate([seg.astype(np.float64) for seg in segments])
+    bounds = np.cumsum([0] + [seg.shape[0] for seg in segments])
     while not converged and it <= max_iter:
         scorer = _MixtureScorer(hmm)
         log_tm = hmm.log_trans_mat()
         counts = _MixtureCounts.zeros(hmm)
         new_p = 0.0
-        for seg in segments:
-            x = seg.astype(np.float64)
-            log_comp, log_b = scorer.score(x)
-            lp, states = viterbi(log_b, log_tm)
+        log_comp, log_b = scorer.score(frames)
+        states = np.empty(frames.shape[0], dtype=np.intp)
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            lp, states[a:b] = viterbi(log_b[a:b], log_tm)
             new_p += lp
-            _count_segment(counts, x, states, log_comp, scorer)
+            _count_transitions(counts, states[a:b])
+        _count_frames(counts, frames, states, log_comp, scorer)
         new_p = float(np.float32(new_p / len(segments)))
         delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
         converged = it > 1 and abs(delta) < epsilon

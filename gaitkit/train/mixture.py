@@ -184,7 +184,7 @@ def _htk_full_log_likelihoods(gaussians, x, chunk=256):
     return out
 
 
-def htk_log_likelihoods(gaussians, x, chunk=256):
+def htk_log_likelihoods(gaussians, x, chunk=4096):
     """``log N`` of every Gaussian as HTK's ``MOutP`` computes it, in float32.
 
     Diagonal (``DOutP``): starting from GCONST, ``(x - mu)^2 / var`` is
@@ -205,31 +205,34 @@ def htk_log_likelihoods(gaussians, x, chunk=256):
     ndarray, shape (T, G)
     """
     f32 = np.float32
-    x32 = np.asarray(x).astype(f32)
-    t_len, n = x32.shape
+    # frames along the last axis: each running float32 sum, in HTK's order,
+    # is a sequence of in-place vector additions (faster than accumulate)
+    x32_t = np.ascontiguousarray(np.asarray(x).astype(f32).T)      # (n, T)
+    n, t_len = x32_t.shape
     out = np.empty((t_len, len(gaussians)))
-    j, i = np.triu_indices(n, k=1)       # j < i, j-major: HTK's loop order
     for g_col, g in enumerate(gaussians):
-        mean = g.mean.astype(f32)
+        mean = g.mean.astype(f32)[:, None]
         gconst = f32(g.log_norm())
         if g.is_full:
             inv = g.inv_covar.astype(f32)
-            inv_pairs, inv_diag = inv[i, j], np.diag(inv)
         else:
-            var = g.variance.astype(f32)
+            var = g.variance.astype(f32)[:, None]
         for a in range(0, t_len, chunk):
-            xmm = x32[a:a + chunk] - mean
-            rows = xmm.shape[0]
+            xmm = x32_t[:, a:a + chunk] - mean                          # (n, t)
             if g.is_full:
-                terms = (xmm[:, i] * xmm[:, j]) * inv_pairs
-                off = np.add.accumulate(terms, axis=1, dtype=f32)[:, -1] * f32(2) \
-                    if terms.shape[1] else np.zeros(rows, dtype=f32)
-                seq = np.concatenate([off[:, None], np.full((rows, 1), gconst, dtype=f32),
-                                      (xmm * xmm) * inv_diag], axis=1)
+                total = np.zeros(xmm.shape[1], dtype=f32)
+                for col in range(n - 1):
+                    block = (xmm[col + 1:] * xmm[col]) * inv[col + 1:, col][:, None]
+                    for row in block:
+                        total += row
+                total *= f32(2)
+                total += gconst
+                for row in (xmm * xmm) * np.diag(inv)[:, None]:
+                    total += row
             else:
-                seq = np.concatenate([np.full((rows, 1), gconst, dtype=f32),
-                                      (xmm * xmm) / var], axis=1)
-            total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1]
+                total = np.full(xmm.shape[1], gconst, dtype=f32)
+                for row in (xmm * xmm) / var:
+                    total += row
             out[a:a + chunk, g_col] = -0.5 * total.astype(np.float64)
     return out
 
