@@ -80,6 +80,7 @@ CASES = [
     ("diag2", "diag2/hinit_i0", "L", ["-i", "0"], "diag2/proto"),
     ("diag4", "diag4/hinit_i0", "L", ["-i", "0"], "diag4/proto"),
     ("full2", "full2/hinit_i0", "L", ["-B", "-i", "0"], "full2/proto"),
+    ("full2", "full2/hinit_i0", "R", ["-B", "-i", "0"], "full2/proto"),
     ("diag2", "diag2/hinit", "L", [], "diag2/proto"),
     ("diag2", "diag2/hinit", "R", [], "diag2/proto"),
     ("diag4", "diag4/hinit", "L", [], "diag4/proto"),
@@ -112,6 +113,19 @@ def test_hinit_mixtures_match_htk(fixtures_dir, mix_root, tmp_path, name, ref, m
     want = iteration_log_probs((here / ref / f"{model}.log").read_text())
     assert len(got) == len(want)
     np.testing.assert_allclose(got, want, rtol=SEG_LOGP_RTOL, atol=0)
+
+
+def test_the_uniform_full_covariance_is_not_floored_on_its_diagonal(fixtures_dir, mix_root,
+                                                                    tmp_path):
+    """HTK floors the diagonal of the inverse there: a variance below the
+    floor stays (``full2/hinit_i0/R``, state 4 component 1, dimension 21)."""
+    _run(mix_root, tmp_path, _common("full", "R") + ["-B", "-i", "0", "full2/proto"])
+    for folder in (tmp_path, fixtures_dir / "hinit_mix" / "full2" / "hinit_i0"):
+        ms = read_mmf([mix_root / "full/hcompv/macros", folder / "R"])
+        variance = np.diag(ms["R"].states[2].streams[0].mixtures[0].gaussian.covariance())
+        floor = ms.var_floor(1)
+        assert np.flatnonzero(variance < floor).tolist() == [20]
+        np.testing.assert_allclose(variance[20], 4.99372e-8, rtol=1e-5, atol=0)
 
 
 def test_the_empty_component_is_kept_with_weight_zero(fixtures_dir, mix_root, tmp_path):
