@@ -10,11 +10,14 @@ minimum variance (also turns variance flooring on), ``-w f`` mixture
 weight floor (``f`` times MINMIX, 1e-5; the other weights scaled to sum to
 one), ``-B`` binary output, ``-H`` model files, ``-I`` MLFs, ``-L`` label
 directory, ``-X`` label extension, ``-M`` output directory, and the
-standard ``-A -C -D -S -T``.  States with mixtures are re-estimated
-component by component (weights, means, covariances; ``-u tmvw``).
-Refused by name: ``-d`` and ``-x`` (models are loaded from MMFs with
-``-H``), ``-o`` (saved as MMFs in ``-M``), ``-h`` (no adaptation
-statistics), and ``-p`` with mixture models.
+standard ``-A -C -D -S -T``.  ``-h s`` is HTK's speaker name mask: HTK
+uses it only for adaptation transforms, which gaitkit does not estimate
+(``-u a`` is refused), so, as in HTK without them, the models are the same
+with or without it.  States with mixtures are re-estimated component by
+component (weights, means, covariances; ``-u tmvw``; a component whose
+weight falls to MINMIX or below is defunct).  Refused by name: ``-d`` and
+``-x`` (models are loaded from MMFs with ``-H``), ``-o`` (saved as MMFs in
+``-M``), and ``-p`` with mixture models.
 
 \b
 Example:

@@ -3,8 +3,10 @@
 Usage: ``gaitkit hrest [options] hmm dataFiles...``.  Switches as HRest:
 ``-e f`` convergence epsilon (1e-4), ``-i N`` maximum iterations (20),
 ``-l s`` segment label, ``-m N`` minimum number of segments (3), ``-u
-tmvw``, ``-v f`` minimum variance (0; a ``~v varFloor1`` macro replaces
-it), ``-g f`` (HTS) write a state-duration model (one state, one
+tmvw`` (``w``: the weights of mixture states), ``-v f`` minimum variance
+(0; a ``~v varFloor1`` macro replaces it), ``-w f`` mixture weight floor
+(``f`` times MINMIX, 1e-5; the other weights scaled to sum to one; 0),
+``-g f`` (HTS) write a state-duration model (one state, one
 one-dimensional stream per emitting state: mean and variance of its
 duration in frames), ``-B``, ``-H``, ``-I``, ``-L``, ``-X``, ``-M`` and
 the standard ``-A -C -D -S -T``.

@@ -346,9 +346,14 @@ class HERestOptions(TrainOptions):
         ``-u`` (``tmvw``).
     min_variance : float, optional
         ``-v``: minimum variance; also turns variance flooring on.
-    model_dir, out_ext, in_ext, speaker_mask : str, optional
-        ``-d``, ``-o``, ``-x``, ``-h``: declared so that they are refused by
-        name (gaitkit works on MMFs and collects no adaptation statistics).
+    model_dir, out_ext, in_ext : str, optional
+        ``-d``, ``-o``, ``-x``: declared so that they are refused by name
+        (gaitkit loads and saves the models as MMFs).
+    speaker_mask : str, optional
+        ``-h``: HTK's speaker name mask.  HTK uses it only to group the
+        files by speaker for adaptation transforms, which gaitkit does not
+        estimate (``-u a`` is refused); without them HTK's models are the
+        same with or without it, and so are gaitkit's.
     weight_floor : float, optional
         ``-w f``: mixture weights are floored at ``f * MINMIX`` (1e-5) and
         the others scaled to sum to one (no effect on single-Gaussian
@@ -379,18 +384,18 @@ class HERestOptions(TrainOptions):
     model_dir: str | None = switch("d", help="refused: load models as MMFs with -H")
     out_ext: str | None = switch("o", help="refused: models are saved as MMFs in -M")
     in_ext: str | None = switch("x", help="refused: load models as MMFs with -H")
-    speaker_mask: str | None = switch("h", help="refused: no adaptation statistics")
+    speaker_mask: str | None = switch("h", help="speaker name mask (adaptation only: "
+                                           "no effect on the models)")
     hmm_list: str = positional()
     data_files: tuple = positional(rest=True)
 
 
-#: HERest's switches for single-model files and adaptation, which gaitkit
-#: refuses by name (field, switch, why).
+#: HERest's switches for single-model files, which gaitkit refuses by name
+#: (field, switch, why).
 _REFUSED = (
     ("model_dir", "d", "gaitkit loads the models from MMFs given with -H"),
     ("out_ext", "o", "gaitkit saves the models as MMFs in -M (no per-model files)"),
     ("in_ext", "x", "gaitkit loads the models from MMFs given with -H"),
-    ("speaker_mask", "h", "gaitkit's HERest collects no speaker-adaptation statistics"),
 )
 
 _FLAG_NAMES = (("t", "Transitions"), ("m", "Means"), ("v", "Variances"),

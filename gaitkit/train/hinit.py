@@ -61,7 +61,7 @@ from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words
     update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi
 from gaitkit.train.kmeans import flat_cluster
-from gaitkit.train.mixture import MINMIX, htk_log_likelihoods
+from gaitkit.train.mixture import MINMIX, floor_mixes, htk_log_likelihoods
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.covariance import invert_covariance, regularised_message
 from gaitkit.train.update import UpdateReport, update_gaussian, update_model_set, \
@@ -318,33 +318,6 @@ def _check_mixture_model(hmm, tool):
                                "and full-covariance components")
 
 
-def _floor_mixes(weights, floor):
-    """HInit's FloorMixes: weights at or below `floor` raised to it, the others
-    scaled so that all sum to one (float32, as HTK holds them).
-
-    With a zero floor this only renormalises (HInit applies it after the
-    uniform segmentation whatever ``-w`` is).
-    """
-    w = np.asarray(weights, dtype=np.float64).astype(np.float32)
-    floor32 = np.float32(floor)
-    low = ~(w > floor32)
-    f_sum = np.float32(0.0)
-    total = np.float32(0.0)
-    for m in range(w.size):                       # HTK's float32 running sums
-        if low[m]:
-            f_sum = np.float32(f_sum + floor32)
-        else:
-            total = np.float32(total + w[m])
-    if float(f_sum) > 1.0:
-        raise GaitkitError(f"HInit -w: the weight floor {float(floor32):g} times "
-                           f"{int(low.sum())} components is more than 1")
-    w[low] = floor32
-    if total > 0:
-        scale = np.float32((1.0 - float(f_sum)) / float(total))
-        w[~low] = (w[~low] * scale).astype(np.float32)
-    return w.astype(np.float64)
-
-
 def _check_full_frames(frames, dim, part, tool):
     """A full covariance from no more frames than dimensions is singular: stop."""
     if frames <= dim:
@@ -378,7 +351,8 @@ def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weigh
     covariance (``v``): diagonal variances floored by `var_floor`; a full
     covariance is inverted and, as HTK does here, the floor is applied to
     the diagonal of the *inverse*.  The weights are then floored
-    (:func:`_floor_mixes`, `weight_floor` already times MINMIX).
+    (:func:`~gaitkit.train.mixture.floor_mixes`, `weight_floor` already
+    times MINMIX).
 
     Returns the list of regularised components (full covariance).
 
@@ -433,7 +407,7 @@ def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weigh
                 else:
                     g.variance = cov if floor is None else np.where(cov < floor, floor, cov)
             _round_as_htk(g)
-        for mix, w in zip(mixes, _floor_mixes([mix.weight for mix in mixes], weight_floor)):
+        for mix, w in zip(mixes, floor_mixes([mix.weight for mix in mixes], weight_floor)):
             mix.weight = float(w)
     return regularised
 
@@ -577,7 +551,7 @@ def _update_mixture_model(hmm, counts, *, flags, var_floor, weight_floor, tool, 
                                    "(HTK: UpWeights: zero occ)")
             x = (counts.comp_occ[k].astype(np.float32) / occ32).astype(np.float32)
             if weight_floor > 0.0:
-                x = _floor_mixes(x, weight_floor)
+                x = floor_mixes(x, weight_floor)
             for mix, value in zip(mixes, x):
                 mix.weight = float(value)
         if not ({"m", "v"} & flags):

@@ -104,7 +104,8 @@ def state_durations(hmm, segments):
 
 
 def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-4,
-          flags=frozenset("tmv"), min_segments=3, echo=None, tool="HRest", label=None) -> HRestResult:
+          flags=frozenset("tmv"), min_segments=3, weight_floor=0.0, echo=None, tool="HRest",
+          label=None) -> HRestResult:
     """Run HRest on the model `name` of `model_set` (updated in place).
 
     Parameters
@@ -120,6 +121,8 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         ``tmvw`` as HRest's).
     min_segments : int
         ``-m``.
+    weight_floor : float
+        ``-w``: the mixture weight floor in units of MINMIX (1e-5).
     echo : callable(str), optional
         Trace lines.
     label : str, optional
@@ -140,8 +143,8 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
     result = HRestResult()
     if any(len(st.streams[0].mixtures) > 1 for st in hmm.states):
         return rest_mixtures(single, name, segments, result, var_floor=var_floor,
-                             max_iter=max_iter, epsilon=epsilon, flags=flags, say=say,
-                             tool=tool)
+                             max_iter=max_iter, epsilon=epsilon, flags=flags,
+                             weight_floor=weight_floor, say=say, tool=tool)
     # All segments are scored in one product and run through one padded
     # forward-backward (forward_backward_batch); the statistics are then
     # matrix products over all their frames at once.
@@ -254,6 +257,9 @@ class HRestOptions(PrototypeOptions):
         ``-u``: what to update (``tmvw``).
     min_variance : float, optional
         ``-v``: the variance floor without a ``~v varFloor1`` macro (None: 0).
+    weight_floor : float
+        ``-w``: mixture weights are floored at ``f * MINMIX`` (1e-5) and the
+        others scaled to sum to one (no effect on single-Gaussian states).
     """
     TOOL = "HRest"
     USAGE = "hrest [options] hmm dataFiles..."
@@ -265,6 +271,8 @@ class HRestOptions(PrototypeOptions):
     # HRest's default is tmvw (the weights of mixture states are re-estimated)
     update_flags: frozenset = update_flags_switch("tmvw")
     min_variance: float | None = switch("v", types=(float,), low=0.0, help="minimum variance")
+    weight_floor: float = switch("w", 0.0, types=(float,), low=0.0, high=100000.0,
+                                 help="mixture weight floor, times MINMIX (0)")
 
 
 def run(options: HRestOptions, out=None) -> int:
@@ -305,7 +313,8 @@ def run(options: HRestOptions, out=None) -> int:
                  f"Min length = {min(lens)}")
     result = hrest(ms, name, segs, var_floor=floor, max_iter=options.max_iter,
                    epsilon=options.epsilon, flags=flags, min_segments=options.min_segments,
-                   echo=sess.say if sess.trace else None, label=label)
+                   weight_floor=options.weight_floor, echo=sess.say if sess.trace else None,
+                   label=label)
     say_regularised(sess, result.regularised)
     files.save(options.out_dir, binary=options.binary)
     if options.duration_file is not None:

@@ -37,7 +37,7 @@ from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["MixturePreparedSet", "MixtureStats", "MixtureAccumulators",
            "accumulate_mixture_utterance", "collect_mixtures", "update_mixtures",
-           "MINMIX", "htk_log_likelihoods"]
+           "MINMIX", "htk_log_likelihoods", "floor_mixes"]
 
 #: HTK's MINMIX: a component with this weight or less is defunct.
 MINMIX = 1.0e-5
@@ -388,6 +388,51 @@ def collect_mixtures(model_set, utterances, *, beam=None, min_log_fwd=10.0,
     return acc
 
 
+def floor_mixes(weights, floor, tool="HInit"):
+    """HInit's and HRest's FloorMixes: weights at or below `floor` raised to
+    it, the others scaled so that all sum to one (float32, as HTK holds them).
+
+    With a zero floor this only renormalises (HInit applies it after the
+    uniform segmentation, HRest after every update of a state with several
+    components, whatever ``-w`` is).
+
+    Parameters
+    ----------
+    weights : sequence of float, length M
+    floor : float
+        Already times MINMIX (``-w f`` gives ``f * 1e-5``).
+    tool : str
+        Named in the error.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+
+    Raises
+    ------
+    GaitkitError
+        The floors alone sum to more than one.
+    """
+    w = np.asarray(weights, dtype=np.float64).astype(np.float32)
+    floor32 = np.float32(floor)
+    low = ~(w > floor32)
+    f_sum = np.float32(0.0)
+    total = np.float32(0.0)
+    for m in range(w.size):                       # HTK's float32 running sums
+        if low[m]:
+            f_sum = np.float32(f_sum + floor32)
+        else:
+            total = np.float32(total + w[m])
+    if float(f_sum) > 1.0:
+        raise GaitkitError(f"{tool} -w: the weight floor {float(floor32):g} times "
+                           f"{int(low.sum())} components is more than 1")
+    w[low] = floor32
+    if total > 0:
+        scale = np.float32((1.0 - float(f_sum)) / float(total))
+        w[~low] = (w[~low] * scale).astype(np.float32)
+    return w.astype(np.float64)
+
+
 def _floor_weights(weights, floor):
     """HERest's FloorMixes: weights at or below `floor` raised to it, the rest scaled."""
     w = weights.astype(np.float32)
@@ -493,7 +538,9 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
     means and variances of the live components; ``-w`` floors the
     weights of a state with several components.  The average log
     probability per example and the stopping test are those of
-    :func:`gaitkit.train.hrest.hrest`.
+    :func:`gaitkit.train.hrest.hrest`.  After each update the weights of a
+    state with several components go through :func:`floor_mixes` (HRest's
+    FloorMixes, floor ``-w`` times MINMIX, 0 without it).
 
     Parameters
     ----------
@@ -552,9 +599,11 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
                                     st.ref_mean[k][m], st.comp_occ[k][m], st.sum_x[k][m],
                                     st.sum_xx[k][m], flags=flags, var_floor=var_floor,
                                     report=report, tool=tool, stacklevel=3)
-            if len(mixes) > 1 and weight_floor:
-                floored = _floor_weights(np.array([mx.weight for mx in mixes]),
-                                         MINMIX * weight_floor)
+            if len(mixes) > 1:
+                # HRest floors (and renormalises) every such state, -w or not
+                floored = floor_mixes([mx.weight for mx in mixes],
+                                      float(np.float32(MINMIX * (weight_floor or 0.0))),
+                                      tool=tool)
                 for mix, value in zip(mixes, floored):
                     mix.weight = float(value)
         result.regularised += report.regularised

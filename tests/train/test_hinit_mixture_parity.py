@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from gaitkit.cli.hinit import run_hinit
+from gaitkit.cli.hrest import run_hrest
 from gaitkit.errors import GaitkitError
 from gaitkit.htk.mmf import read_mmf
 from gaitkit.train.driver import load_segments
@@ -159,3 +160,30 @@ def test_full_covariance_4_components_stops_where_htk_stops(fixtures_dir, mix_ro
     clusters = flat_cluster(state_frames, 4, full=True)
     assert clusters.sizes[component - 1] == frames
     assert f"{clusters.covariances[component - 1][0, 0]:f}" == var0
+
+
+def test_hrest_weight_floor_matches_htk(fixtures_dir, mix_root, tmp_path):
+    """``HRest -i 2 -w 42000`` (floor 0.42) on HTK's MU 2 of its HRest L: the
+    second update floors a weight and scales the other."""
+    src = fixtures_dir / "hhed" / "diag" / "hrest_mu2"
+    argv = ["-T", "1", "-C", "config/train.cfg", "-i", "2", "-w", "42000",
+            "-S", "lists/train.scp",
+            "-I", "labels/steps.mlf", "-H", str(src / "macros"), "-l", "L",
+            "-M", str(tmp_path), str(src / "L")]
+    buf = io.StringIO()
+    with cwd(mix_root):
+        run_hrest(argv, out=buf)
+    ref = fixtures_dir / "hinit_mix" / "hrest_w42000_i2"
+    ours = read_mmf([src / "macros", tmp_path / "L"])
+    theirs = read_mmf([src / "macros", ref / "L"])
+    weights = [m.weight for s in theirs["L"].states for m in s.streams[0].mixtures]
+    assert min(weights) == pytest.approx(0.42, abs=1e-7)
+    err = mixture_errors(ours, theirs, global_std(str(fixtures_dir / "train"), "diag"))
+    assert err["trans"] <= TRANS_ATOL, err
+    assert err["weight"] <= WEIGHT_ATOL, err
+    assert err["mean"] <= MEAN_ATOL_SD, err
+    assert err["var"] <= VAR_RTOL, err
+    got = iteration_log_probs(buf.getvalue())
+    want = iteration_log_probs((ref / "L.log").read_text())
+    assert len(got) == len(want)
+    np.testing.assert_allclose(got, want, rtol=2e-6, atol=0)

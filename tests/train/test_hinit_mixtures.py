@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 from gaitkit.cli.main import cli
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
-from gaitkit.train.hinit import HInitOptions, _floor_mixes, hinit
+from gaitkit.train.hinit import HInitOptions, hinit
 from gaitkit.train.kmeans import flat_cluster
-from gaitkit.train.mixture import htk_log_likelihoods
+from gaitkit.train.mixture import floor_mixes, htk_log_likelihoods
 
 SEED = 20261216
 F32 = np.float32
@@ -87,13 +87,13 @@ def test_clusters_partition_the_frames_and_centres_are_their_means(n_items, n_cl
 # ------------------------------------------------------------ weights and scores
 
 def test_weight_floor_worked_example():
-    w = _floor_mixes([0.6, 0.395, 0.005], 0.05)
+    w = floor_mixes([0.6, 0.395, 0.005], 0.05)
     np.testing.assert_allclose(w, [0.6 * 0.95 / 0.995, 0.395 * 0.95 / 0.995, 0.05],
                                rtol=1e-6, atol=0)
-    np.testing.assert_allclose(_floor_mixes([0.25, 0.25], 0.0), [0.5, 0.5], rtol=0, atol=0)
-    with pytest.raises(GaitkitError, match="weight floor 0.6 times 2 components is more "
-                                           "than 1"):
-        _floor_mixes([0.9, 0.05, 0.05], 0.6)
+    np.testing.assert_allclose(floor_mixes([0.25, 0.25], 0.0), [0.5, 0.5], rtol=0, atol=0)
+    with pytest.raises(GaitkitError, match="HInit -w: the weight floor 0.6 times 2 components "
+                                           "is more than 1"):
+        floor_mixes([0.9, 0.05, 0.05], 0.6)
 
 
 @pytest.mark.parametrize("full", [False, True])

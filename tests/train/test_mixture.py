@@ -134,10 +134,8 @@ def test_every_component_defunct_is_an_error():
     (["-d", "hmms"], "-d is not supported by gaitkit: gaitkit loads the models from MMFs"),
     (["-o", "new"], "-o is not supported by gaitkit"),
     (["-x", "mmf"], "-x is not supported by gaitkit"),
-    (["-h", "*%%%"], "-h is not supported by gaitkit: gaitkit's HERest collects no "
-                     "speaker-adaptation statistics"),
 ])
-def test_herest_refuses_model_file_and_adaptation_switches(switch, message):
+def test_herest_refuses_model_file_switches(switch, message):
     options = HERestOptions.from_argv(switch + ["-H", "hmmdefs", "models.list", "a.htk"])
     with pytest.raises(UsageError, match=message):
         run(options, out=io.StringIO())
