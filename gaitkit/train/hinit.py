@@ -345,8 +345,8 @@ def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weigh
 
     Each state's frames of the uniform segmentation (segment by segment, in
     frame order) are split into as many clusters as the state has
-    components by HTK's linear clustering (:func:`gaitkit.train.kmeans.
-    flat_cluster`); component ``m`` takes cluster ``m``'s share of the
+    components by HTK's linear clustering
+    (:func:`~gaitkit.train.kmeans.flat_cluster`); component ``m`` takes cluster ``m``'s share of the
     frames as its weight (``w``), its centre as mean (``m``) and its
     covariance (``v``): diagonal variances floored by `var_floor`; a full
     covariance is inverted and, as HTK does here, the floor is applied to
@@ -360,7 +360,8 @@ def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weigh
     ------
     GaitkitError
         A state with fewer frames than components, or whose frames cannot
-        be split into clusters of at least 3 frames (HTK fails too).
+        be split into clusters of at least 3 frames, or a full-covariance
+        component with no more frames than dimensions (HTK fails on each).
     """
     e = len(hmm.states)
     pools = [[] for _ in range(e)]
@@ -434,9 +435,8 @@ class _MixtureScorer:
                 self.log_w.append(np.zeros(1))
             else:
                 w = np.array([np.float32(mix.weight) for mix in mixes], dtype=np.float64)
-                with np.errstate(divide="ignore"):
-                    self.log_w.append(np.where(w > MINMIX, np.log(np.maximum(w, MINMIX)),
-                                               -np.inf))
+                self.log_w.append(np.where(w > MINMIX, np.log(np.maximum(w, MINMIX)),
+                                           -np.inf))
 
     def score(self, x):
         """(component log N, shape (T, G); state log b, shape (T, E))."""
