@@ -37,7 +37,13 @@ iterations of ``_hinit_mixtures``):
   rounding), floored at ``-w`` times MINMIX; means and covariances of the
   components that got frames (a component with none keeps them, weight
   0; :attr:`HInitResult.empty`); transitions renormalised per row.
-  Parameters are held in float32 between iterations, as HTK holds them.
+
+HTK's float32 arithmetic is followed throughout (the Viterbi scores and
+their average, the state outputs' LAdd, the frame-by-frame float32
+accumulators, UpMeans/UpVars, parameters held in float32, a full
+GCONST from the Cholesky factor HTK inverts), so that the frames' hard
+decisions are HTK's: on the fixtures of ``tests/fixtures/hinit_mix`` the
+MMFs written are byte-identical to HTK's.
 
 A state with no frame aligned is an error (HTK's "UpWeights: zero occ"),
 so is a state whose frames cannot make clusters of three frames each, and
@@ -55,6 +61,7 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
+from gaitkit.hmm.model import LOG_2PI
 from gaitkit.htk.args import switch
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
     load_segments, model_summary, say_regularised, start_prototype_run, \
@@ -64,8 +71,7 @@ from gaitkit.train.kmeans import flat_cluster
 from gaitkit.train.mixture import MINMIX, floor_mixes, htk_log_likelihoods
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.covariance import invert_covariance, regularised_message
-from gaitkit.train.update import UpdateReport, update_gaussian, update_model_set, \
-    update_transitions
+from gaitkit.train.update import UpdateReport, update_model_set, update_transitions
 
 __all__ = ["HInitResult", "uniform_states", "uniform_segmentation", "uniform_mixtures",
            "hinit", "DEFAULT_MIN_VAR", "HInitOptions", "run"]
@@ -328,15 +334,30 @@ def _check_full_frames(frames, dim, part, tool):
             "the mixtures with HHEd MU and HERest")
 
 
-def _round_as_htk(g):
-    """Hold `g`'s parameters in float32 as HTK does between iterations."""
-    g.mean = g.mean.astype(np.float32).astype(np.float64)
-    if g.is_full:
-        g.inv_covar = g.inv_covar.astype(np.float32).astype(np.float64)
-    else:
-        g.variance = g.variance.astype(np.float32).astype(np.float64)
+def _round_as_htk(g, cov=None):
+    """Hold `g`'s parameters in float32 as HTK does between iterations.
+
+    A full Gaussian's GCONST is HTK's: ``n log(2 pi)`` plus the float32
+    log determinant from the Cholesky factor of the covariance HTK
+    inverted (`cov`, after an update: CovInvert), or minus that of the
+    inverse (after the uniform segmentation: CovDet).
+    """
+    f32 = np.float32
+    g.mean = g.mean.astype(f32).astype(np.float64)
     g.gconst = None
-    g.gconst = g.compute_gconst()
+    if not g.is_full:
+        g.variance = g.variance.astype(f32).astype(np.float64)
+        g.gconst = g.compute_gconst()
+        return
+    g.inv_covar = g.inv_covar.astype(f32).astype(np.float64)
+    source, sign = (g.inv_covar, -1.0) if cov is None else (cov, 1.0)
+    try:
+        chol = np.linalg.cholesky(source)
+    except np.linalg.LinAlgError:
+        g.gconst = g.compute_gconst()
+        return
+    log_det = f32(2.0 * np.sum(np.log(np.diag(chol))))
+    g.gconst = float(f32(g.dim * LOG_2PI + sign * float(log_det)))
 
 
 def uniform_mixtures(hmm, segments, *, var_floor, flags=frozenset("mvwt"), weight_floor=0.0,
@@ -439,15 +460,78 @@ class _MixtureScorer:
                                            -np.inf))
 
     def score(self, x):
-        """(component log N, shape (T, G); state log b, shape (T, E))."""
+        """Component and state log-likelihoods, as HTK's SOutP computes them.
+
+        A state's output starts at LZERO and adds, component by component,
+        the float32 ``log w + log N`` with HTK's LAdd (float64, terms more
+        than ``log(1e10)`` below the running total dropped); the result is
+        rounded to float32.
+
+        Returns
+        -------
+        log_comp : ndarray, shape (T, G)
+        log_b : ndarray, shape (T, E)
+        """
+        f32 = np.float32
         log_comp = htk_log_likelihoods(self.gaussians, x)
         log_b = np.empty((x.shape[0], len(self.cols)))
         for k, (cols, log_w) in enumerate(zip(self.cols, self.log_w)):
-            a = log_comp[:, cols] + log_w
-            top = a.max(axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                log_b[:, k] = top + np.log(np.exp(a - top[:, None]).sum(axis=1))
+            if cols.size == 1:
+                log_b[:, k] = log_comp[:, cols[0]]
+                continue
+            total = np.full(x.shape[0], _LZERO)
+            for col, lw in zip(cols, log_w):
+                if not np.isfinite(lw):
+                    continue                      # defunct: not scored
+                term = (f32(lw) + log_comp[:, col].astype(f32)).astype(np.float64)
+                total = _log_add(total, term)
+            log_b[:, k] = total.astype(f32)
         return log_comp, log_b
+
+
+#: HTK's LZERO, and LAdd's cut-off ``-log(-LZERO)``.
+_LZERO = -1.0e10
+_MIN_LOG_EXP = -np.log(1.0e10)
+
+
+def _log_add(x, y):
+    """HTK's LAdd, element by element: ``log(e^x + e^y)`` in float64, the
+    smaller term dropped when more than ``log(1e10)`` below the larger."""
+    hi, lo = np.maximum(x, y), np.minimum(x, y)
+    diff = lo - hi
+    with np.errstate(over="ignore", under="ignore"):
+        out = hi + np.log1p(np.exp(diff))
+    out = np.where(diff < _MIN_LOG_EXP, hi, out)
+    return np.where(out < -0.5e10, _LZERO, out)
+
+
+def _viterbi_float32(log_b, log_trans):
+    """HInit's ViterbiAlign in float32 (HTK's LogFloat): log probability and
+    0-based state sequence of the best path, ties to the lower previous
+    state (see :func:`~gaitkit.train.forward_backward.viterbi`)."""
+    f32 = np.float32
+    lb = np.asarray(log_b).astype(f32)
+    lt = np.asarray(log_trans).astype(f32)
+    lt = np.where(lt < -0.5e10, f32(-np.inf), lt)
+    t_len, e = lb.shape
+    inner = lt[1:-1, 1:-1]
+    delta = lt[0, 1:-1] + lb[0]
+    back = np.zeros((t_len, e), dtype=np.intp)
+    cols = np.arange(e)
+    for t in range(1, t_len):
+        cand = delta[:, None] + inner
+        back[t] = np.argmax(cand, axis=0)
+        delta = cand[back[t], cols] + lb[t]
+    final = delta + lt[1:-1, -1]
+    last = int(np.argmax(final))
+    if not np.isfinite(final[last]):
+        raise GaitkitError("HInit: no Viterbi path through a segment (HTK: ViterbiAlign: "
+                           "No path found)")
+    states = np.empty(t_len, dtype=np.intp)
+    states[-1] = last
+    for t in range(t_len - 1, 0, -1):
+        states[t - 1] = back[t, states[t]]
+    return final[last], states
 
 
 @dataclass
@@ -503,13 +587,22 @@ def _count_frames(counts, x, states, log_comp, scorer):
             else np.zeros(sel.size, dtype=np.intp)
         for m in np.unique(best):
             rows = x[sel[best == m]]
-            z = rows - counts.ref_mean[k][m]
+            # HTK's accumulators are float32, added to frame by frame
+            z = rows.astype(np.float32) - counts.ref_mean[k][m].astype(np.float32)
             counts.comp_occ[k][m] += rows.shape[0]
-            counts.sum_x[k][m] += z.sum(axis=0)
+            counts.sum_x[k][m] += _sum_float32(z)
             if counts.sum_xx[k].ndim == 3:
-                counts.sum_xx[k][m] += z.T @ z
+                counts.sum_xx[k][m] += _sum_float32(z[:, :, None] * z[:, None, :])
             else:
-                counts.sum_xx[k][m] += np.sum(z * z, axis=0)
+                counts.sum_xx[k][m] += _sum_float32(z * z)
+
+
+def _sum_float32(rows):
+    """The float32 running sum of `rows` over the first axis, in order."""
+    total = np.zeros(rows.shape[1:], dtype=np.float32)
+    for row in rows:
+        total += row
+    return total.astype(np.float64)
 
 
 def _count_transitions(counts, states):
@@ -527,13 +620,65 @@ class _TransStats:
         self.trans, self.occ = trans, occ
 
 
+def _update_component(g, where, ref, occ, sx, sxx, *, flags, var_floor, report, tool):
+    """HInit's UpMeans and UpVars for one component, in float32 as HTK.
+
+    ``mu = ref + sx / occ``; ``var = sxx / occ - (mu - ref)^2`` (outer
+    products for a full covariance), its diagonal floored by `var_floor`;
+    a full covariance is then inverted (regularised, with a warning, when
+    it would not stay positive definite once written; see
+    :func:`~gaitkit.train.covariance.invert_covariance`).  `ref` is the
+    mean the sums were taken around.
+
+    Returns the float32 full covariance that was inverted (None when
+    regularised, diagonal, or not updated): HTK's GCONST comes from it.
+    """
+    f32 = np.float32
+    occ32 = f32(occ)
+    old = ref.astype(f32)
+    new = (old + (sx.astype(f32) / occ32)).astype(f32) if "m" in flags else old
+    if "v" in flags:
+        d = (new - old).astype(f32)
+        floor = None if var_floor is None else np.broadcast_to(
+            np.asarray(var_floor, dtype=np.float64).astype(f32), (g.dim,))
+        if g.is_full:
+            cov = ((sxx.astype(f32) / occ32) - np.outer(d, d).astype(f32)).astype(f32)
+            if floor is not None:
+                diag = np.diag(cov).copy()
+                cov[np.diag_indices_from(cov)] = np.where(diag < floor, floor, diag)
+            try:
+                inv, ridge = invert_covariance(cov.astype(np.float64),
+                                               None if floor is None else floor.astype(np.float64))
+            except np.linalg.LinAlgError:
+                raise GaitkitError(f"{tool}: {where}: the covariance of {int(occ)} frames "
+                                   "cannot be inverted even when regularised") from None
+            if ridge:
+                report.regularised.append((where, ridge))
+                warnings.warn(regularised_message(tool, where, ridge,
+                                                  floor_given=floor is not None),
+                              GaitkitWarning, stacklevel=5)
+            g.inv_covar = inv
+            g.mean = new.astype(np.float64)
+            return None if ridge else cov.astype(np.float64)
+        else:
+            var = ((sxx.astype(f32) / occ32) - d * d).astype(f32)
+            if floor is not None:
+                var = np.where(var < floor, floor, var)
+            if not np.all(var > 0):
+                raise GaitkitError(f"{tool}: {where}: a variance is zero or negative and "
+                                   "there is no variance floor")
+            g.variance = var.astype(np.float64)
+    g.mean = new.astype(np.float64)
+    return None
+
+
 def _update_mixture_model(hmm, counts, *, flags, var_floor, weight_floor, tool, result):
     """HInit's UpdateParameters for a model with mixture states (in place).
 
     Weights (``w``, states with several components): frames of the
     component over frames of the state, then floored with ``-w``; the
     means and covariances (``m``, ``v``) of every component that got
-    frames, by the rules of :func:`~gaitkit.train.update.update_gaussian`;
+    frames (:func:`_update_component`);
     a component that got none keeps its mean and covariance and (with
     ``w``) gets weight 0, which takes it out of the state's output until
     it is again some frame's best component.  Transitions (``t``): the
@@ -567,10 +712,10 @@ def _update_mixture_model(hmm, counts, *, flags, var_floor, weight_floor, tool, 
                 continue
             if g.is_full and "v" in flags:
                 _check_full_frames(int(counts.comp_occ[k][m]), g.dim, where, tool)
-            update_gaussian(g, where, counts.ref_mean[k][m], counts.comp_occ[k][m],
-                            counts.sum_x[k][m], counts.sum_xx[k][m], flags=flags,
-                            var_floor=var_floor, report=report, tool=tool, stacklevel=4)
-            _round_as_htk(g)
+            cov = _update_component(g, where, counts.ref_mean[k][m], counts.comp_occ[k][m],
+                                    counts.sum_x[k][m], counts.sum_xx[k][m], flags=flags,
+                                    var_floor=var_floor, report=report, tool=tool)
+            _round_as_htk(g, cov)
     if "t" in flags:
         update_transitions([(hmm, _TransStats(counts.trans, counts.state_occ))],
                            renormalise=True, report=report, tool=tool, stacklevel=4)
@@ -594,15 +739,16 @@ def _hinit_mixtures(hmm, segments, result, *, var_floor, max_iter, epsilon, flag
         scorer = _MixtureScorer(hmm)
         log_tm = hmm.log_trans_mat()
         counts = _MixtureCounts.zeros(hmm)
-        new_p = 0.0
+        # HTK sums and divides the segments' float32 scores in float32
+        new_p = np.float32(0.0)
         log_comp, log_b = scorer.score(frames)
         states = np.empty(frames.shape[0], dtype=np.intp)
         for a, b in zip(bounds[:-1], bounds[1:]):
-            lp, states[a:b] = viterbi(log_b[a:b], log_tm)
-            new_p += lp
+            lp, states[a:b] = _viterbi_float32(log_b[a:b], log_tm)
+            new_p = np.float32(new_p + lp)
             _count_transitions(counts, states[a:b])
         _count_frames(counts, frames, states, log_comp, scorer)
-        new_p = float(np.float32(new_p / len(segments)))
+        new_p = float(np.float32(new_p / np.float32(len(segments))))
         delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
         converged = it > 1 and abs(delta) < epsilon
         if not converged:

@@ -3,7 +3,9 @@
 Each case runs ``gaitkit hinit`` with HTK's command line (``commands.sh`` of
 that folder) from a folder that links the inputs of ``tests/fixtures/train``
 and holds the prototypes written by ``make_inputs.py``, and compares the
-model with HTK's: means within 1e-4 of the global standard deviation,
+model with HTK's: the MMF written is byte-identical to HTK's (gaitkit
+follows HTK's float32 arithmetic in HInit's mixture path), and, as for
+the other trainers, means within 1e-4 of the global standard deviation,
 (co)variances 1e-3 relative, weights and transitions 1e-4 absolute, and
 the logged average log probability of every iteration (HTK's float32
 averages per segment, about 3500 to 4600: 1e-6 relative, as the
@@ -105,6 +107,8 @@ def test_hinit_mixtures_match_htk(fixtures_dir, mix_root, tmp_path, name, ref, m
     ours = read_mmf([mix_root / kind / "hcompv" / "macros", tmp_path / model])
     theirs = read_mmf([mix_root / kind / "hcompv" / "macros", here / ref / model])
     # the global sd of the data (HCompV's variances, the same for both sets)
+    # HTK's float32 arithmetic is followed: the very file HTK wrote
+    assert (tmp_path / model).read_bytes() == (here / ref / model).read_bytes()
     err = mixture_errors(ours, theirs, global_std(str(fixtures_dir / "train"), "diag"))
     assert err["trans"] <= TRANS_ATOL, err
     assert err["weight"] <= WEIGHT_ATOL, err
