@@ -592,7 +592,7 @@ def _count_frames(counts, x, states, log_comp, scorer):
             counts.comp_occ[k][m] += rows.shape[0]
             counts.sum_x[k][m] += _sum_float32(z)
             if counts.sum_xx[k].ndim == 3:
-                counts.sum_xx[k][m] += _sum_float32(z[:, :, None] * z[:, None, :])
+                counts.sum_xx[k][m] += _sum_outer_float32(z)
             else:
                 counts.sum_xx[k][m] += _sum_float32(z * z)
 
@@ -602,6 +602,18 @@ def _sum_float32(rows):
     total = np.zeros(rows.shape[1:], dtype=np.float32)
     for row in rows:
         total += row
+    return total.astype(np.float64)
+
+
+def _sum_outer_float32(rows):
+    """The float32 running sum of the outer products of `rows`, in order
+    (one (n, n) product at a time: no (T, n, n) array)."""
+    n = rows.shape[1]
+    total = np.zeros((n, n), dtype=np.float32)
+    product = np.empty((n, n), dtype=np.float32)
+    for row in rows:
+        np.multiply(row[:, None], row[None, :], out=product)
+        total += product
     return total.astype(np.float64)
 
 
