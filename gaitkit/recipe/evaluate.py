@@ -243,8 +243,8 @@ def _row_task(ctx: _RowContext, task) -> dict:
 
 
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
-             context=4, gmr_components=8, base_options=None, progress=None, finished=None,
-             engine=None) -> dict:
+             context=4, gmr_components=8, base_options=None, progress=None,
+             mixtures=None, finished=None, engine=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -267,6 +267,9 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
         Options common to every reconstructor row (e.g. the recipe's).
     progress : callable, optional
         ``progress(name)`` before each row (in process only).
+    mixtures : int, optional
+        The model folder's training round of this many mixture components
+        per state (default: its final models).
     finished : callable, optional
         ``finished(name)`` after each row, in the order they finish.
     engine : optional
@@ -283,7 +286,7 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     """
     corpus_dir = os.fspath(corpus_dir)
     folder = ModelDir(model_dir)
-    model_set, trained_on, stats = folder.load()
+    model_set, trained_on, stats = folder.load(mixtures)
     corpus = Manifest.of_corpus(corpus_dir)
     trained_on.check_compatible(corpus, model=folder.path, corpus=corpus_dir)
     train = load_takes(corpus_dir, corpus, "train")

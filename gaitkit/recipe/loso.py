@@ -143,7 +143,8 @@ def _run_fold(settings: _FoldSettings, task) -> dict:
 
 def leave_one_style_out(corpus_dir, work_dir, config, *, conditions=DEFAULT_CONDITIONS,
                         styles=None, baselines=True, context=4, gmr_components=8,
-                        base_options=None, engine=None, finished=None, force=False) -> dict:
+                        base_options=None, mixtures=None, engine=None, finished=None,
+                        force=False) -> dict:
     """Train and evaluate one fold per held-out style (module doc).
 
     Parameters
@@ -154,8 +155,9 @@ def leave_one_style_out(corpus_dir, work_dir, config, *, conditions=DEFAULT_COND
         Where the folds and the summary are written.
     config : dict
         Recipe settings for training (:func:`gaitkit.recipe.config.load_config`).
-    conditions, baselines, context, gmr_components, base_options
-        As for :func:`gaitkit.recipe.evaluate.evaluate`.
+    conditions, baselines, context, gmr_components, base_options, mixtures
+        As for :func:`gaitkit.recipe.evaluate.evaluate` (`mixtures`: the
+        folds' training round evaluated, when the recipe trains several).
     styles : sequence of str, optional
         Only these held-out styles (default all).
     engine : optional
@@ -189,7 +191,7 @@ def leave_one_style_out(corpus_dir, work_dir, config, *, conditions=DEFAULT_COND
     settings = _FoldSettings(
         os.path.abspath(corpus_dir), os.path.abspath(work_dir), config, tuple(conditions),
         dict(baselines=baselines, context=context, gmr_components=gmr_components,
-             base_options=dict(base_options or {})), force)
+             base_options=dict(base_options or {}), mixtures=mixtures), force)
     tasks = [(s, tuple(by_style[s])) for s in chosen]
     os.makedirs(work_dir, exist_ok=True)
     if engine is None:
