@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import logging
 import os
 import sys
 
@@ -182,6 +183,10 @@ class DaskEngine:
         except ImportError:
             raise UsageError("running on a Dask cluster needs the cluster extra: "
                              "pip install 'gaitkit[cluster]'") from None
+        # Dask logs each connection, worker and nanny event at INFO, which the
+        # command's log handler would print: its warnings and errors only
+        if logging.getLogger("distributed").getEffectiveLevel() < logging.WARNING:
+            logging.getLogger("distributed").setLevel(logging.WARNING)
         if self.scheduler is not None:
             try:
                 self._client = distributed.Client(self.scheduler, timeout=self.timeout,
