@@ -235,6 +235,7 @@ def main(argv=None):
     print("|---|---|---|---|---|")
     base_cpu = statistics.median(c[0] for c in cpu["in process"])
     base_e = base_cpu - statistics.median(c[4] for c in cpu["in process"])
+    idle_ratio = {}
     for name, n in zip(names, [0] + counts):
         client = statistics.median(c[0] for c in cpu[name])
         m_cpu = statistics.median(c[4] for c in cpu[name])
@@ -246,24 +247,27 @@ def main(argv=None):
         total = client + sum(each) + (statistics.median(sched) if sched else 0.0)
         cores = min(os.cpu_count() or 1, n + 1)     # the workers' and the client's
         idle = max(max(each) + m_cpu, total / cores)
+        idle_ratio[name] = base_cpu / idle
         print(f"| {name} | {client:.1f} ({m_cpu:.1f}) | {' / '.join(f'{v:.1f}' for v in each)}"
               f" | {sum(each) / base_e:.2f}x | {base_cpu / idle:.2f}x |")
     print(f"\nbit-identical accumulators on every engine and repeat; load average "
           f"{min(loads):.2f} to {max(loads):.2f} at the iterations' starts, "
           f"{os.getloadavg()[0]:.2f} at the end")
-    per_core = n_frames / base
     multi = [(n, name) for n, name in zip(counts, names[1:]) if n > 1]
     if not multi:
         return
     n, name = multi[-1]
-    eff = ratios[name] / n              # parallel efficiency measured at n workers
     hours100 = 100 * 3600 * FPS
-    print(f"100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration at the measured "
-          f"{per_core:,.0f} frames/s of one core and the efficiency {eff:.2f} measured "
-          f"with {n} workers:")
-    for cores in (1, 8, 64):
-        t = hours100 / (per_core * (cores * eff if cores > 1 else 1))
-        print(f"  {cores:2d} cores: {t / 60:.1f} min")
+    print(f"\n100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration on 1, 8 and 64 "
+          f"cores at the parallel efficiency of {n} workers:")
+    # from the wall clock (right on an idle machine), and from the CPU seconds
+    # (one core's frames per CPU second, the idle estimate's efficiency)
+    for what, per_core, eff in (("wall clock", n_frames / base, ratios[name] / n),
+                                ("CPU seconds", n_frames / base_cpu, idle_ratio[name] / n)):
+        times = [hours100 / (per_core * (c * eff if c > 1 else 1)) / 60 for c in (1, 8, 64)]
+        print(f"  {what}: {per_core:,.0f} frames/s of one core, efficiency {eff:.2f}: "
+              + ", ".join(f"{c} cores {t:.1f} min" for c, t in zip((1, 8, 64), times)))
+
 
 if __name__ == "__main__":
     main()
