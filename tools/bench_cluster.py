@@ -20,10 +20,13 @@ Usage::
     python tools/bench_cluster.py [--frames 1000000] [--workers 1,2] [--repeats 3]
                                   [--shard-frames 50000] [--out out/bench_cluster]
 
-The clusters are started first; then each repeat runs one iteration on
-every engine in turn (in process, 1 worker, 2 workers), so the load of a
-shared machine falls on all of them alike; the table gives each engine's
-median and the median over repeats of its ratio to the in-process run.
+Each repeat runs one iteration on every engine in turn (in process, 1
+worker, 2 workers; each cluster started for its turn only), so the load
+of a shared machine falls on all of them alike; the table gives each
+engine's median and the median over repeats of its ratio to the
+in-process run.  A second table gives the CPU seconds of the client and
+of each worker per iteration, which other processes on the machine do
+not change, and the speed-up they imply on an idle machine.
 
 The corpus and models are kept in ``--out`` and reused by later runs.
 The load average of the machine is printed with the figures.
@@ -180,18 +183,19 @@ def main(argv=None):
     cpu = {name: [] for name in names}      # (client, [each worker], scheduler) CPU seconds
     loads = []
     client_mb, peaks, start_up = {}, {}, {}
-    engines = {}
-    with contextlib.ExitStack() as stack:
-        for name, n in zip(names[1:], counts):
-            t0 = time.perf_counter()
-            engines[name] = stack.enter_context(DaskEngine(workers=n, timeout=60))
-            start_up[name] = time.perf_counter() - t0
-        ref = None
-        for rep in range(args.repeats):
-            # the engines take turns within each repeat, so that a change of
-            # the machine's load falls on all of them alike
-            for name in names:
-                engine = engines.get(name)
+    ref = None
+    for rep in range(args.repeats):
+        # the engines take turns within each repeat, so that a change of the
+        # machine's load falls on all of them alike; each cluster is started
+        # for its turn only, so that no idle scheduler runs beside another
+        # engine's iteration
+        for name, n in zip(names, [0] + counts):
+            with contextlib.ExitStack() as stack:
+                engine = None
+                if n:
+                    t0 = time.perf_counter()
+                    engine = stack.enter_context(DaskEngine(workers=n, timeout=60))
+                    start_up.setdefault(name, []).append(time.perf_counter() - t0)
                 loads.append(os.getloadavg()[0])
                 rss0 = _status_kb("VmRSS")
                 _reset_peak()
@@ -202,13 +206,15 @@ def main(argv=None):
                                       (_status_kb("VmHWM") - rss0) / 1024.0)
                 if engine is not None:
                     peaks[name] = engine._client.run(_worker_peak_mb)
-                if ref is None:
-                    ref = acc
-                elif _bits(acc) != _bits(ref):
-                    raise SystemExit(f"{name}: the accumulators differ from in process")
-                seconds[name].append(took)
-                print(f"repeat {rep + 1}: {name} {took:.1f} s (load average {loads[-1]:.2f})",
-                      flush=True)
+            if ref is None:
+                ref = acc
+            elif _bits(acc) != _bits(ref):
+                raise SystemExit(f"{name}: the accumulators differ from in process")
+            seconds[name].append(took)
+            c = cpu[name][-1]
+            print(f"repeat {rep + 1}: {name} {took:.1f} s, CPU s client {c[0]:.1f} workers "
+                  f"{' / '.join(f'{v:.1f}' for v in c[1]) or '-'} "
+                  f"(load average {loads[-1]:.2f})", flush=True)
     acc_bytes = len(pickle.dumps(ref))
     base = statistics.median(seconds["in process"])
     print(f"\n| engine | s / iteration (median of {args.repeats}) | frames/s | vs in process "
@@ -220,7 +226,7 @@ def main(argv=None):
         ratios[name] = statistics.median(b / t for b, t in zip(seconds["in process"],
                                                                   seconds[name]))
         sent = n * model_bytes + task_bytes + len(shards) * acc_bytes if n else 0
-        label = name + (f" (start-up {start_up[name]:.1f} s)" if n else "")
+        label = name + (f" (start-up {statistics.median(start_up[name]):.1f} s)" if n else "")
         workers = " / ".join(f"{v:.0f}" for v in peaks[name].values()) if n else "-"
         print(f"| {label} | {med:.1f} | {n_frames / med:,.0f} | {ratios[name]:.2f}x "
               f"| {client_mb[name]:.0f} | {workers} | {f'{sent / 1e6:.1f} MB' if n else '-'} |")
