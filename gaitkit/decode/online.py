@@ -232,7 +232,10 @@ class OnlineDecoder:
         self._succ = succ
         self._same_inst = net.state_model_inst[:, None] == net.state_model_inst[None, :]
         num = np.asarray(net.state_num)
-        self._succ_within = succ & self._same_inst & (num[None, :] >= num[:, None])
+        # moving on inside the step (to the same or a later state of the
+        # same model instance, by a transition or a re-synchronisation)
+        self._onward = self._same_inst & (num[None, :] >= num[:, None])
+        self._succ_within = succ & self._onward
         self._dmin_state = np.ones(S, dtype=np.intp)
         self._dmax_state = np.full(S, np.iinfo(np.intp).max, dtype=np.intp)
         if self.durations:
@@ -322,8 +325,9 @@ class OnlineDecoder:
             if not ok[local] or delta[best] - delta[local] > self._resync_margin:
                 nxt = best
                 self.resyncs += 1
-        self._decided_dur = self._decided_dur + 1 if j >= 0 and self._succ_within[j, nxt] \
-            else 1
+        # a re-synchronisation forward inside the step does not restart its
+        # count: the step still ends at its longest duration
+        self._decided_dur = self._decided_dur + 1 if j >= 0 and self._onward[j, nxt] else 1
         self._decided = nxt
         return nxt
 

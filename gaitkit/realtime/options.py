@@ -203,8 +203,9 @@ class ReconstructorOptions:
         toml=("decode", "lag"))
     decoder_input: str = _setting(
         "phase", "What the decoder observes: phase (the input statics, offset-calibrated "
-        "over their first 2 s, and their causal differences; no delay) or mapping (the "
-        "mapping's input, the paper's).", choices=("phase", "mapping"),
+        "over their first 2 s with the training takes' prior, and their causal "
+        "differences; no delay), phase-raw (the same uncalibrated) or mapping (the "
+        "mapping's input, the paper's).", choices=("phase", "phase-raw", "mapping"),
         toml=("decode", "decoder_input"))
     resync: float = _setting(
         3.0, "Re-synchronisation margin of the decision path, log units per observed "
@@ -253,7 +254,8 @@ class ReconstructorOptions:
         toml=("synthesis", "assignment"))
     calibration: str = _setting(
         "none", "Causal input calibration: none, offset (mean of the first seconds) or "
-        "adaptive (moving average).", choices=("none", "offset", "adaptive"),
+        "adaptive (moving average); the decoder's phase input is then calibrated the same "
+        "way.", choices=("none", "offset", "adaptive"),
         toml=("synthesis", "calibration"))
     calibration_seconds: float = _setting(
         2.0, "Seconds the calibration averages over.", low=0.05, high=600.0, units="s",

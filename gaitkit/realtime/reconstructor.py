@@ -45,7 +45,8 @@ from gaitkit.synth.windows import as_windows
 
 __all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir",
            "corpus_windows", "ENGINES", "CALIBRATIONS", "ASSIGNMENTS",
-           "phase_features", "step_duration_bounds", "training_step_frames"]
+           "phase_features", "step_duration_bounds", "training_step_frames",
+           "calibration_prior"]
 
 ENGINES = ("window", "recursive")
 ASSIGNMENTS = ("hard", "soft")
@@ -130,6 +131,15 @@ class Calibration:
     used).  ``adaptive`` mode: the same with an exponential moving average
     of time constant `seconds`, so the offset keeps following slow drifts.
 
+    With `prior_frames` ``n0`` the offset after ``n`` frames of the window
+    is the running estimate times ``n / (n + n0)``: the posterior mean of
+    an offset whose prior is 0 (``n0`` = the within-take variance over the
+    variance of the offset across takes, :func:`calibration_prior`).  With
+    ``n0 = 0`` the first frame is calibrated to the training mean itself,
+    whatever it is, and the first frames carry almost nothing of the
+    input's swing; the decoder then sits on one model until its longest
+    step forces it on (the demo's regression, fixed by the prior).
+
     Parameters
     ----------
     mode : {"none", "offset", "adaptive"}
@@ -137,19 +147,37 @@ class Calibration:
         The training data's mean of the input dimensions.
     frame_rate : float, frames per second
     seconds : float
+    prior_frames : float or ndarray, shape (n,), frames
+        ``n0`` (default 0: the offset estimate is trusted from the first
+        frame on).
     """
 
-    def __init__(self, mode, target_mean, frame_rate, seconds=2.0):
+    def __init__(self, mode, target_mean, frame_rate, seconds=2.0, prior_frames=0.0):
         if mode not in CALIBRATIONS:
             raise UsageError(f"unknown calibration {mode!r} (choose {', '.join(CALIBRATIONS)})")
         if not seconds > 0:
             raise UsageError(f"calibration seconds must be > 0, got {seconds!r}")
         self.mode = mode
         self.target = np.asarray(target_mean, dtype=np.float64)
+        prior = np.broadcast_to(np.asarray(prior_frames, dtype=np.float64), self.target.shape)
+        if not np.all(np.isfinite(prior) & (prior >= 0)):
+            raise UsageError(f"calibration prior frames must be finite and >= 0, got "
+                             f"{prior_frames!r}")
+        self.prior = prior.copy()
         self.n_frames = max(1, int(round(seconds * frame_rate)))
         self.alpha = 1.0 / self.n_frames
         self._mean = np.zeros_like(self.target)
+        # the weight once the window is full, computed once (the per-frame path)
+        self._full_weight = self._weight(self.n_frames) if self.prior.any() else 1.0
         self.reset()
+
+    def _weight(self, n):
+        """The offset estimate's weight ``n / (n + n0)`` after ``n`` frames, shape
+        (n,) or (len(n), dims) for an array of counts."""
+        n = np.minimum(np.asarray(n, dtype=np.float64), self.n_frames)
+        if n.ndim:
+            n = n[:, None]
+        return n / (n + self.prior)
 
     def reset(self):
         self._mean[:] = 0.0
@@ -174,7 +202,7 @@ class Calibration:
                 mean[t] = m
         self.seen += x.shape[0]
         self._mean[:] = mean[-1]
-        return x - (mean - self.target)
+        return x - (mean - self.target) * self._weight(np.arange(1, x.shape[0] + 1))
 
     def __call__(self, x):
         if self.mode == "none":
@@ -186,7 +214,8 @@ class Calibration:
         else:
             a = max(self.alpha, 1.0 / self.seen)
             self._mean += a * (x - self._mean)
-        return x - (self._mean - self.target)
+        w = self._full_weight if self.seen >= self.n_frames else self._weight(self.seen)
+        return x - (self._mean - self.target) * w
 
 
 def corpus_windows(manifest: Manifest) -> tuple:
@@ -216,6 +245,37 @@ def load_model_dir(model_dir):
 
 #: Seconds of input whose mean the decoder's offset calibration takes.
 PHASE_CALIBRATION_SECONDS = 2.0
+#: The decoder calibration's prior (:class:`Calibration`'s ``prior_frames``,
+#: in seconds) for a model folder that does not record the training takes'
+#: own (:func:`calibration_prior`; older folders, diagonal models).
+PHASE_CALIBRATION_PRIOR_SECONDS = 1.0
+
+
+def calibration_prior(takes) -> np.ndarray:
+    """The calibration prior ``n0`` per dimension from training takes, frames.
+
+    ``n0`` = the mean within-take variance over the variance of the take
+    means: how many frames of a new take weigh as much as the prior that
+    its offset is 0 (:class:`Calibration`).  A dimension whose take means
+    do not vary gets the largest finite prior (1e6 frames: no calibration).
+
+    Parameters
+    ----------
+    takes : sequence of ndarray, shape (T_i, n)
+        At least two takes of the same dimensions.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    if len(takes) < 2:
+        raise GaitkitError(f"the calibration prior needs two takes or more, got {len(takes)}")
+    means = np.array([np.mean(x, axis=0) for x in takes])
+    within = np.mean([np.var(x, axis=0) for x in takes], axis=0)
+    between = means.var(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n0 = np.where(between > 0, within / between, np.inf)
+    return np.minimum(n0, 1e6)
 #: Step-duration bounds relative to the training steps: the shortest allowed
 #: is this fraction of the median step, the longest this multiple of the
 #: longest step.
@@ -358,7 +418,7 @@ class Reconstructor:
         if step_bounds:
             bounds = step_duration_bounds(self.step_frames) or expected_duration_bounds(
                 model_set, labels)
-        self._phase = decoder_input == "phase"
+        self._phase = decoder_input in ("phase", "phase-raw")
         dec_dims = stacked_dims(in_static, n_static, 2) if self._phase and n_windows >= 2 \
             else x_dims
         self._phase = self._phase and n_windows >= 2
@@ -395,10 +455,19 @@ class Reconstructor:
             raise UsageError("a calibration needs the training data's mean "
                              "(train_stats.json in the model folder)")
         self._train_mean = train_mean
-        self._phase_calibration = Calibration("offset" if target is not None else "none",
-                                              target if target is not None
-                                              else np.zeros(in_static.size),
-                                              self.frame_rate, PHASE_CALIBRATION_SECONDS)
+        prior = tuning.get("calibration_prior_frames")
+        if prior is None or len(prior) != in_static.size:
+            prior = PHASE_CALIBRATION_PRIOR_SECONDS * self.frame_rate
+        if calibration != "none":
+            # a calibration asked for (a performer unlike the training
+            # takes'): the decoder's input is calibrated the same way
+            self._phase_calibration = Calibration(calibration, target, self.frame_rate,
+                                                  o.calibration_seconds)
+        else:
+            self._phase_calibration = Calibration(
+                "offset" if target is not None and decoder_input != "phase-raw" else "none",
+                target if target is not None else np.zeros(in_static.size),
+                self.frame_rate, PHASE_CALIBRATION_SECONDS, prior_frames=prior)
         self.calibration = Calibration(calibration, target if target is not None
                                        else np.zeros(in_static.size),
                                        self.frame_rate, o.calibration_seconds)

@@ -24,7 +24,7 @@ from gaitkit.htk.label import Label, Transcription, write_lab
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
 from gaitkit.mocap.skeleton import Pose
-from gaitkit.realtime.reconstructor import Reconstructor, ReplayResult
+from gaitkit.realtime.reconstructor import STEP_MAX_OF_LONGEST, Reconstructor, ReplayResult
 
 __all__ = ["reconstruct_motion", "reconstruct_file", "replay_timing"]
 
@@ -86,8 +86,16 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion, *, timed=Fa
     return out, result
 
 
-def decode_summary(labels, states, frame_rate, step_frames=None, name="take") -> dict:
+def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
+                   bounds=None) -> dict:
     """The decoded steps of a take in one line, and a warning for a lock-up.
+
+    A decoded step may be somewhat longer than every training step (the
+    decoder's duration bounds allow 1.3x the longest,
+    :data:`~gaitkit.realtime.reconstructor.STEP_MAX_OF_LONGEST`); a lock-up
+    is a run longer than that, or, under the bounds, steps cut at that
+    longest allowed length twice or more in a row (the bound, not the
+    input, moves the decoder on).
 
     Parameters
     ----------
@@ -101,31 +109,61 @@ def decode_summary(labels, states, frame_rate, step_frames=None, name="take") ->
         :func:`~gaitkit.realtime.reconstructor.training_step_frames` gives.
     name : str
         The take, for the message.
+    bounds : dict of str to (int, int), optional
+        The decoder's step-duration bounds in frames (``OnlineDecoder.durations``);
+        without them a step may last 1.3x the longest training step.
 
     Returns
     -------
     dict
         ``steps``, ``frames``, ``longest_run_s`` (seconds on one model),
-        ``longest_training_step_s`` (or None) and the line ``summary``.
-        Warns (:class:`~gaitkit.errors.GaitkitWarning`) when the decoder
-        stayed on one model longer than the longest training step.
+        ``longest_training_step_s`` and ``longest_allowed_step_s`` (or
+        None), ``pinned_steps`` (steps cut at the longest allowed length)
+        and the line ``summary``.  Warns
+        (:class:`~gaitkit.errors.GaitkitWarning`) on a lock-up.
     """
-    n, steps, run, start = len(labels), 0, 0, 0
+    n, runs, start = len(labels), [], 0
     for t in range(1, n + 1):
         if t == n or labels[t] != labels[start] or states[t] < states[t - 1]:
-            steps += 1
-            run = max(run, t - start)
+            runs.append((start, t - start, str(labels[start])))
             start = t
-    longest = max((max(v) for v in (step_frames or {}).values() if v), default=None)
-    out = {"steps": steps, "frames": n, "longest_run_s": run / frame_rate,
-           "longest_training_step_s": None if longest is None else longest / frame_rate}
-    out["summary"] = (f"{steps} steps recognised in {n} frames; longest run on one model "
+    run = max((r for _, r, _ in runs), default=0)
+    trained = {m: max(v) for m, v in (step_frames or {}).items() if v}
+    longest = max(trained.values(), default=None)
+    if bounds:
+        allowed = {m: int(hi) for m, (_, hi) in bounds.items()}
+    else:
+        allowed = {m: int(np.ceil(STEP_MAX_OF_LONGEST * v)) for m, v in trained.items()}
+    cap = max(allowed.values(), default=None)
+    limits = [allowed.get(m, cap) for _, _, m in runs]
+    over = [k for k, (_, r, _) in enumerate(runs) if limits[k] is not None and r > limits[k]]
+    # steps cut at the bound, not counting a take's last (cut by its end)
+    pinned = [k for k, (_, r, _) in enumerate(runs[:-1])
+              if bounds and limits[k] is not None and r >= limits[k]]
+    pinned_set = set(pinned)
+    in_a_row = next((k for k in pinned if k + 1 in pinned_set), None)
+    out = {"steps": len(runs), "frames": n, "longest_run_s": run / frame_rate,
+           "longest_training_step_s": None if longest is None else longest / frame_rate,
+           "longest_allowed_step_s": None if cap is None else cap / frame_rate,
+           "pinned_steps": len(pinned)}
+    out["summary"] = (f"{len(runs)} steps recognised in {n} frames; longest run on one model "
                       f"{run / frame_rate:.1f} s")
-    if longest is not None and run > longest:
-        warnings.warn(f"{name}: the decoder stayed on one model for {run / frame_rate:.1f} s, "
-                      f"longer than the longest training step ({longest / frame_rate:.1f} s): "
-                      f"the decoded steps (and the legs) are likely wrong there",
-                      GaitkitWarning, stacklevel=2)
+    if over:
+        k = max(over, key=lambda k: runs[k][1])
+        warnings.warn(f"{name}: the decoder stayed on one model for "
+                      f"{runs[k][1] / frame_rate:.1f} s from {runs[k][0] / frame_rate:.1f} s, "
+                      f"longer than a step may last ({limits[k] / frame_rate:.1f} s, "
+                      f"{STEP_MAX_OF_LONGEST}x the longest training step): the decoded steps "
+                      f"(and the legs) are likely wrong there", GaitkitWarning, stacklevel=2)
+    elif in_a_row is not None:
+        k = in_a_row
+        row = 1
+        while k + row in pinned_set:
+            row += 1
+        warnings.warn(f"{name}: {row} steps in a row from {runs[k][0] / frame_rate:.1f} s "
+                      f"lasted the longest a step may ({limits[k] / frame_rate:.1f} s): the "
+                      f"decoder followed its duration bound, not the input; the decoded steps "
+                      f"(and the legs) are likely wrong there", GaitkitWarning, stacklevel=2)
     return out
 
 
@@ -186,7 +224,8 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
              "timing": replay_timing(rec, result, rec.replay(_model_inputs(rec, motion),
                                                              timed=True)),
              "decode": decode_summary(result.labels, result.states, rec.frame_rate,
-                                      rec.step_frames, os.path.basename(os.fspath(input_bvh)))}
+                                      rec.step_frames, os.path.basename(os.fspath(input_bvh)),
+                                      bounds=rec.decoder.durations)}
     if labels_path is not None:
         samp = rec.manifest.samp_period
         labs, start = [], 0

@@ -530,7 +530,8 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
                     pass
     train_stats = _train_stats(corpus_dir, train)
     tuning_path = j("tuning.json")
-    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [folder.hmm(n_iter)] + params)
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID), "calibration_prior"],
+                          [folder.hmm(n_iter)] + params)
     if stages.done("tune", tune_key, [tuning_path]):
         with open(tuning_path, encoding="utf-8") as f:
             tuning = json.load(f)
@@ -543,8 +544,9 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
             stages.mark("tune", tune_key, report["tune"], engine.describe())
     if tuning is not None:
         manifest = dataclasses.replace(manifest, extra={
-            **manifest.extra, "tuning": {k: tuning[k] for k in ("shrinkage", "input_deltas",
-                                                               "delay_frames", "error_deg")}})
+            **manifest.extra, "tuning": {k: tuning[k] for k in (
+                "shrinkage", "input_deltas", "delay_frames", "error_deg",
+                "calibration_prior_frames") if k in tuning}})
     folder.write_manifest(manifest)
     folder.write_train_stats(train_stats)
     folder.write_recipe(corpus_dir, config, report, blas_threads=current_threads())

@@ -13,16 +13,21 @@ degrees).  The shrinkage of lowest mean error over the held-out takes is
 the choice.
 
 Each shrinkage is tried with the input statics alone and with their
-causal first differences as the input deltas (no delay).  Only choices
+causal first differences as the input deltas (no delay).   Only choices
 that add no delay are candidates by default: the input's central deltas
 need the next frame, so with ``allow_delay=True`` they are tried as well
 and the table says how many frames each row delays.
+
+The decoder's calibration prior (:func:`gaitkit.realtime.reconstructor.calibration_prior`,
+per input dimension, from the training takes; in each fold from the other
+takes) is recorded with the choice, as ``calibration_prior_frames``.
 
 The choice and the table go into the model folder (``tuning.json``, and
 the ``tuning`` entry of its ``manifest.json`` that the reconstructor reads).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -32,7 +37,7 @@ from gaitkit.decode.viterbi import decode as viterbi_decode
 from gaitkit.errors import UsageError
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, State, Stream
 from gaitkit.htk.param import read_param
-from gaitkit.realtime.reconstructor import Reconstructor
+from gaitkit.realtime.reconstructor import Reconstructor, calibration_prior
 from gaitkit.recipe.evaluate import TakeScorer, take_style
 from gaitkit.synth.mapping import state_gaussian
 
@@ -97,6 +102,17 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
     return ModelSet(model_set.options, hmms)
 
 
+def _fold_error(fold, train_mean, shrink, deltas):
+    """The held-out take's error (deg) of one fold ``(models, manifest, scorer,
+    statics)`` with one candidate."""
+    models, manifest, scorer, statics = fold
+    rec = Reconstructor(models, manifest, train_mean=train_mean, shrinkage=shrink,
+                        input_deltas=deltas is True,
+                        causal_deltas="on" if deltas == "causal" else "off")
+    outputs = rec.replay(statics[:, manifest.input_static]).outputs
+    return scorer.score(statics, outputs)["rot_deg"]
+
+
 def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
                      allow_delay=False, train_mean=None, progress=None) -> dict:
     """Leave-one-take-out choice of the mapping's shrinkage (module doc).
@@ -121,7 +137,8 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
         ``{"shrinkage": s, "input_deltas": False, "causal" (the input's
         causal first differences, no delay) or True (central deltas, one
         frame of delay), "delay_frames": int,
-        "error_deg": e, "table": [{"shrinkage", "input_deltas",
+        "error_deg": e, "calibration_prior_frames": [n0 per input
+        dimension], "table": [{"shrinkage", "input_deltas",
         "delay_frames", "error_deg", "per_take"}...], "takes": [...]}``.
     """
     corpus_dir = os.fspath(corpus_dir)
@@ -151,12 +168,14 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
                   for i, g in enumerate(files) if i != k]
         scorer = TakeScorer(manifest, others)
         statics = takes[k][:, :n_static]
+        prior = calibration_prior([s[:, in_static] for _, _, s in others]) if len(others) > 1 \
+            else None
+        fold_manifest = dataclasses.replace(manifest, extra={
+            **manifest.extra, "tuning": {} if prior is None else
+            {"calibration_prior_frames": prior.tolist()}})
         for c, (shrink, deltas) in enumerate(candidates):
-            rec = Reconstructor(fold, manifest, train_mean=train_mean, shrinkage=shrink,
-                                input_deltas=deltas is True,
-                                causal_deltas="on" if deltas == "causal" else "off")
-            outputs = rec.replay(statics[:, in_static]).outputs
-            errors[c, k] = scorer.score(statics, outputs)["rot_deg"]
+            errors[c, k] = _fold_error((fold, fold_manifest, scorer, statics), train_mean,
+                                       shrink, deltas)
     mean = errors.mean(axis=1)
     best = int(np.argmin(mean))
     table = [{"shrinkage": s, "input_deltas": d, "delay_frames": 1 if d is True else 0,
@@ -165,6 +184,8 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     return {"shrinkage": candidates[best][0], "input_deltas": candidates[best][1],
             "delay_frames": 1 if candidates[best][1] is True else 0,
             "error_deg": float(mean[best]),
+            "calibration_prior_frames": calibration_prior(
+                [x[:, :n_static][:, in_static] for x in takes]).tolist(),
             "criterion": "mean geodesic angle of the output joints (deg), "
                          "leave one training take out",
             "table": table, "takes": [f.name for f in files]}

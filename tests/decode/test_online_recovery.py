@@ -13,6 +13,8 @@ right at every frame from the second step after the start on.
 """
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gaitkit.decode.network import alternating
 from gaitkit.decode.online import OnlineDecoder
@@ -115,3 +117,60 @@ def test_bad_recovery_options_are_errors():
         OnlineDecoder(net, strategy="filter", resync=1.0)
     with pytest.raises(GaitkitError, match="margin >= 0"):
         OnlineDecoder(net, resync=-1.0)
+
+
+
+def _graded_model_set():
+    """L's states at +1, +4, +7, R's at -1, -4, -7 (variance 0.05)."""
+    hmms = {}
+    for name, sign in (("L", 1.0), ("R", -1.0)):
+        states = [State([Stream([Mixture(1.0, Gaussian.diagonal(
+            np.array([sign * (1 + 3 * k)]), np.array([0.05])))])]) for k in range(3)]
+        trans = np.zeros((5, 5))
+        trans[0, 1] = 1.0
+        for i in range(1, 4):
+            trans[i, i], trans[i, i + 1] = 0.8, 0.2
+        hmms[name] = HMM(name, states, trans)
+    return ModelSet(Options(1, parm_kind="USER", cov_kind="DIAGC"), hmms)
+
+
+def test_a_resync_forward_inside_a_step_keeps_its_count():
+    # 5 frames at L's first state, one half-way to its second (the decision
+    # stays: staying is likelier than moving on), then 30 at its last: the
+    # decision path re-synchronises from L[2] to L[4] (no transition
+    # between them) and must still end the step at its longest, 10 frames
+    # from its start
+    net = alternating(_graded_model_set(), ["L", "R"])
+    x = np.r_[np.full(5, 1.0), 2.5, np.full(30, 7.0)][:, None]
+    dec = OnlineDecoder(net, durations={"L": (2, 10), "R": (2, 10)}, resync=3.0)
+    decided = dec.viterbi_states(x)
+    assert [int(net.state_num[j]) for j in decided[:7]] == [2] * 6 + [4]
+    assert dec.resyncs >= 1
+    assert _steps(dec, decided)[0] == 10
+    assert str(net.state_model[decided[10]]) == "R"
+
+
+def _steps(decoder, decided):
+    """Frames per decided step: a new step where the model changes or its
+    state number goes back (as the decode summary cuts them)."""
+    net = decoder.network
+    runs, start = [], 0
+    for t in range(1, len(decided) + 1):
+        if t == len(decided) or net.state_model[decided[t]] != net.state_model[decided[start]] \
+                or net.state_num[decided[t]] < net.state_num[decided[t - 1]]:
+            runs.append(t - start)
+            start = t
+    return runs
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2 ** 16), d_max=st.integers(4, 12),
+       resync=st.sampled_from([0.1, 0.5, 1.0, 3.0]))
+def test_no_decided_step_is_longer_than_the_longest_allowed(seed, d_max, resync):
+    # frames anywhere over both models' states: the best state jumps about,
+    # and a re-synchronisation forward inside a step (skipping a state)
+    # must not restart its count
+    net = alternating(_graded_model_set(), ["L", "R"])
+    x = np.random.default_rng(seed).uniform(-8.0, 8.0, size=(150, 1))
+    dec = OnlineDecoder(net, durations={"L": (3, d_max), "R": (3, d_max)}, resync=resync)
+    assert max(_steps(dec, dec.viterbi_states(x))) <= d_max

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
-from gaitkit.realtime.reconstructor import Calibration, Reconstructor, corpus_windows, \
-    load_model_dir
+from gaitkit.realtime.reconstructor import Calibration, Reconstructor, calibration_prior, \
+    corpus_windows, load_model_dir
 from gaitkit.synth.mlpg import mlpg
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipe"))
@@ -230,6 +230,62 @@ def test_calibration_object():
         Calibration("auto", np.zeros(2), 10.0)
     with pytest.raises(UsageError, match=r"calibration seconds must be > 0"):
         Calibration("offset", np.zeros(2), 10.0, seconds=0)
+
+
+def test_calibration_prior_worked_example():
+    # prior n0 = 2 frames in dim 0, none in dim 1; target 0; frames 2, 4, 6
+    cal = Calibration("offset", np.zeros(2), frame_rate=10.0, seconds=0.2,
+                      prior_frames=[2.0, 0.0])
+    out = np.array([cal(np.array([v, v])) for v in (2.0, 4.0, 6.0)])
+    # running means 2, 3 (then frozen at 3): offsets 2*1/3, 3*2/4, 3*2/4 in
+    # dim 0; 2, 3, 3 in dim 1
+    np.testing.assert_allclose(out[:, 0], [2.0 - 2.0 / 3.0, 4.0 - 1.5, 6.0 - 1.5], rtol=1e-12)
+    np.testing.assert_allclose(out[:, 1], [0.0, 1.0, 3.0], rtol=0, atol=1e-12)
+    cal.reset()
+    np.testing.assert_allclose(cal.apply_all(np.array([[2.0, 2.0], [4.0, 4.0], [6.0, 6.0]])),
+                               out, rtol=1e-12)
+    with pytest.raises(UsageError, match=r"calibration prior frames must be finite and >= 0"):
+        Calibration("offset", np.zeros(2), 10.0, prior_frames=[-1.0, 0.0])
+
+
+def test_calibration_prior_from_takes():
+    # dim 0: take means 1 and 3 (variance 1), within-take variance 1 -> n0 1;
+    # dim 1: the same mean in both takes -> no calibration (1e6 frames)
+    a = np.array([[0.0, 5.0], [2.0, 7.0]])
+    b = np.array([[2.0, 7.0], [4.0, 5.0]])
+    np.testing.assert_allclose(calibration_prior([a, b]), [1.0, 1e6], rtol=1e-12)
+    with pytest.raises(GaitkitError, match="needs two takes or more, got 1"):
+        calibration_prior([a])
+
+
+def test_the_decoders_first_frames_keep_the_input_swing(loaded, take):
+    # main at 83a3183 calibrated the decoder's input with the running mean
+    # from the first frame on: the first frame became the training mean
+    # itself and the first steps had almost no swing, so the decoder sat on
+    # one model until its longest step forced it on (the demo's 4.42 deg
+    # against the paper's 4.11).  With the prior the first frames keep most
+    # of the input's deviation from the training mean.
+    rec = make(loaded)
+    target = rec._phase_calibration.target
+    n0 = rec._phase_calibration.prior
+    assert rec._phase and np.all(n0 > 0)
+    first = slice(0, 15)
+    kept = rec._phase_calibration.apply_all(take)[first] - target
+    raw = take[first] - target
+    running = Calibration("offset", target, rec.frame_rate, 2.0).apply_all(take)[first] - target
+    np.testing.assert_allclose(running[0], 0.0, atol=1e-12)         # the collapse
+    swing = np.abs(raw).sum(axis=1)
+    assert np.all(np.abs(kept).sum(axis=1)[1:] > 0.25 * swing[1:])
+    assert np.abs(kept).sum() > 1.5 * np.abs(running).sum()
+
+
+def test_decoder_input_phase_raw_is_uncalibrated(loaded, take):
+    raw = make(loaded, decoder_input="phase-raw")
+    assert raw._phase and raw._phase_calibration.mode == "none"
+    assert make(loaded)._phase_calibration.mode == "offset"
+    # an explicit calibration (a new performer) calibrates the decoder's input too
+    cal = make(loaded, calibration="adaptive", calibration_seconds=0.5)
+    assert cal._phase_calibration.mode == "adaptive" and not cal._phase_calibration.prior.any()
 
 
 def test_bad_frames(loaded, take):

@@ -4,7 +4,7 @@ import warnings
 import pytest
 
 from gaitkit.errors import GaitkitWarning
-from gaitkit.recipe.reconstruct import decode_summary
+from gaitkit.recipe.reconstruct import decode_summary, reconstruct_file
 
 
 def test_a_worked_example():
@@ -19,10 +19,57 @@ def test_a_worked_example():
     assert out["summary"] == "3 steps recognised in 9 frames; longest run on one model 2.0 s"
 
 
-def test_a_run_longer_than_every_training_step_warns():
+def test_a_run_longer_than_a_step_may_last_warns():
+    # longest training step 3 frames: a step may last ceil(1.3 * 3) = 4
     with pytest.warns(GaitkitWarning, match=r"walk.bvh: the decoder stayed on one model for "
-                                            r"3.0 s, longer than the longest training step "
-                                            r"\(1.5 s\)"):
+                                            r"3.0 s from 0.0 s, longer than a step may last "
+                                            r"\(2.0 s, 1.3x the longest training step\)"):
         out = decode_summary(["R"] * 6, [2, 2, 3, 3, 4, 4], 2.0, {"L": [2], "R": [3]},
                              name="walk.bvh")
     assert out["steps"] == 1 and out["longest_training_step_s"] == pytest.approx(1.5)
+    assert out["longest_allowed_step_s"] == pytest.approx(2.0)
+
+
+def test_a_step_a_little_longer_than_every_training_step_is_no_lock_up():
+    # the demo's false alarm: 30-frame steps where the longest training step
+    # has 23 frames, inside the decoder's own bound of 30
+    labels = ["L"] * 30 + ["R"] * 20 + ["L"] * 30 + ["R"] * 5
+    states = [2] * 10 + [3] * 10 + [4] * 10 + [2] * 20 + [2] * 30 + [2] * 5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GaitkitWarning)
+        out = decode_summary(labels, states, 30.0, {"L": [20, 23], "R": [18, 23]},
+                             bounds={"L": (10, 30), "R": (10, 30)})
+    assert out["steps"] == 4 and out["pinned_steps"] == 2
+
+
+def test_steps_cut_at_the_bound_twice_in_a_row_warn():
+    # under the bounds a run cannot outlast them: a lock-up shows as steps
+    # that all end at the longest allowed length
+    labels = ["R"] * 5 + ["L"] * 10 + ["R"] * 10 + ["L"] * 10 + ["R"] * 3
+    states = [2] * 38
+    with pytest.warns(GaitkitWarning, match=r"take: 3 steps in a row from 0.5 s lasted the "
+                                            r"longest a step may \(1.0 s\): the decoder "
+                                            r"followed its duration bound, not the input"):
+        out = decode_summary(labels, states, 10.0, {"L": [6, 7], "R": [7]},
+                             bounds={"L": (3, 10), "R": (3, 10)})
+    assert out["pinned_steps"] == 3
+
+
+def test_the_last_step_at_the_bound_is_cut_by_the_take_end_not_pinned():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GaitkitWarning)
+        out = decode_summary(["L"] * 4 + ["R"] * 10 + ["L"] * 10, [2] * 24, 10.0,
+                             {"L": [7], "R": [7]}, bounds={"L": (3, 10), "R": (3, 10)})
+    assert out["pinned_steps"] == 1
+
+
+def test_no_lock_up_warning_on_the_tiny_test_takes(tiny, tmp_path):
+    # with the recipe's defaults (main at 83a3183 warned on walk_tired_002:
+    # 27 frames on one model, a re-synchronisation inside the step had
+    # restarted its count past the bound of 26)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GaitkitWarning)
+        for name in tiny.takes("test"):
+            stats = reconstruct_file(tiny.models, tiny.bvh(name), tmp_path / f"{name}.bvh")
+            decode = stats["decode"]
+            assert decode["longest_run_s"] <= decode["longest_allowed_step_s"] + 1e-9
