@@ -282,6 +282,88 @@ def _train(corpus, cov, n, kind):
     return d / "hmm3" / "hmmdefs", "hmm3"
 
 
+def forced_within_steps(net, log_b, ref_states):
+    """The best state path inside the steps of a reference path.
+
+    Every step of `ref_states` (a run of one model instance whose state
+    number never goes back) is aligned again, left to right through its
+    model's transitions, from the reference's first state of the step to
+    its last, on `log_b`: the model sequence and the step boundaries are
+    the reference's, only the states inside each step are decided.  The
+    frames where this agrees with the reference bound what any decoder
+    on the same observation could agree (with these models).
+
+    Parameters
+    ----------
+    net : RecognitionNetwork
+    log_b : ndarray, shape (T, n_states)
+        Log output probabilities of the network states.
+    ref_states : ndarray of int, shape (T,)
+
+    Returns
+    -------
+    ndarray of int, shape (T,)
+    """
+    out = np.empty_like(ref_states)
+    inst, num = net.state_model_inst, np.asarray(net.state_num)
+    T, start = len(ref_states), 0
+    for t in range(1, T + 1):
+        if t < T and inst[ref_states[t]] == inst[ref_states[start]] \
+                and num[ref_states[t]] >= num[ref_states[t - 1]]:
+            continue
+        seg = ref_states[start:t]
+        cols = np.flatnonzero(inst == inst[seg[0]])
+        cols = cols[np.argsort(num[cols])]
+        name = str(net.state_model[seg[0]])
+        a = np.asarray(net.model_set[name].trans_mat, dtype=np.float64)[1:-1, 1:-1]
+        with np.errstate(divide="ignore"):
+            log_a = np.log(a)
+        first = int(np.flatnonzero(cols == seg[0])[0])
+        last = int(np.flatnonzero(cols == seg[-1])[0])
+        lb = log_b[start:t][:, cols]
+        delta = np.full(len(cols), -np.inf)
+        delta[first] = lb[0, first]
+        back = np.zeros((len(seg), len(cols)), dtype=np.intp)
+        for u in range(1, len(seg)):
+            cand = delta[:, None] + log_a
+            back[u] = cand.argmax(axis=0)
+            delta = cand[back[u], np.arange(len(cols))] + lb[u]
+        j = last if np.isfinite(delta[last]) else int(delta.argmax())
+        for u in range(len(seg) - 1, -1, -1):
+            out[start + u] = cols[j]
+            j = back[u, j]
+        start = t
+    return out
+
+
+def proportional_within_steps(net, ref_states):
+    """The states inside the steps of a reference path, timed without the
+    input: each step's frames shared among its states (from the
+    reference's first of the step to its last) in proportion to their
+    expected durations ``1 / (1 - a_ii)``.  Returns shape (T,) like
+    :func:`forced_within_steps`."""
+    out = np.empty_like(ref_states)
+    inst, num = net.state_model_inst, np.asarray(net.state_num)
+    T, start = len(ref_states), 0
+    for t in range(1, T + 1):
+        if t < T and inst[ref_states[t]] == inst[ref_states[start]] \
+                and num[ref_states[t]] >= num[ref_states[t - 1]]:
+            continue
+        seg = ref_states[start:t]
+        cols = np.flatnonzero(inst == inst[seg[0]])
+        cols = cols[np.argsort(num[cols])]
+        first = int(np.flatnonzero(cols == seg[0])[0])
+        last = int(np.flatnonzero(cols == seg[-1])[0])
+        a = np.diag(np.asarray(net.model_set[str(net.state_model[seg[0]])].trans_mat,
+                               dtype=np.float64))[1:-1][first:last + 1]
+        share = np.cumsum(1.0 / np.maximum(1.0 - a, 1e-6))
+        edges = share / share[-1] * len(seg)
+        pos = np.arange(len(seg)) + 0.5
+        out[start:t] = cols[first + np.searchsorted(edges, pos)]
+        start = t
+    return out
+
+
 def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     """The recipe's decoder against the paper's on a trained model folder.
 
@@ -296,7 +378,7 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     import tracemalloc
 
     from gaitkit.decode.results import Scorer
-    from gaitkit.decode.viterbi import decode
+    from gaitkit.decode.viterbi import StateScorer, decode, viterbi
     from gaitkit.htk.param import read_param
     from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir, phase_features
     from gaitkit.recipe.evaluate import PAPER
@@ -318,9 +400,21 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
     agree = {"default": [], "paper": []}
     times = {"default": [], "paper": []}
     frames_all = []
+    # the offline Viterbi on the decoder's observed dimensions (the models'
+    # own deltas there, not the causal differences), over the whole take,
+    # and inside the steps of the all-dimension alignment
+    bounds = {"offline": Scorer(list(manifest.labels)), "agree": [], "within": [],
+              "timed": []}
+    masked = StateScorer(net.pdfs, model_set.options.stream_widths, dims=rec.decoder.dims)
     for f in manifest.takes_of("test"):
         data = read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
         ref_states = decode(net, data).states
+        log_b = masked.log_output(data)[:, net.state_pdf]
+        off = viterbi(net, log_b)
+        bounds["offline"].add(f.name, [lab for _, _, lab in f.steps], off.words())
+        bounds["agree"].append(off.states == ref_states)
+        bounds["within"].append(forced_within_steps(net, log_b, ref_states) == ref_states)
+        bounds["timed"].append(proportional_within_steps(net, ref_states) == ref_states)
         x = data[:, in_static]
         ref = [lab for _, _, lab in f.steps]
         cells = []
@@ -343,7 +437,7 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
             cells.append(f"{len(steps):7d} {c.percent_correct():6.1f} {c.percent_accuracy():6.1f} "
                          f"{100 * np.mean(idx == ref_states):5.1f}%")
         frames_all.append(phase_features(x))
-        print(f"  {f['name']:34s} {len(ref):5d} | {cells[0]} | {cells[1]}")
+        print(f"  {f.name:34s} {len(ref):5d} | {cells[0]} | {cells[1]}")
     for key in ("default", "paper"):
         t = totals[key].totals
         us = np.array(times[key]) / 1000.0
@@ -351,6 +445,14 @@ def part_c(model_dir, corpus_dir, repeat, memory_frames=100_000):
               f"frames = offline all-dims {100 * np.concatenate(agree[key]).mean():.1f}%; "
               f"push median {np.median(us):.1f} us, p99 {np.percentile(us, 99):.1f} us "
               f"({100 * np.median(us) / 33333:.2f}% of a 33 ms frame)")
+    t = bounds["offline"].totals
+    print(f"  offline Viterbi on the decoder's observed dims (whole take): %Corr "
+          f"{t.percent_correct():.1f}, %Acc {t.percent_accuracy():.1f}, frames = offline "
+          f"all-dims {100 * np.concatenate(bounds['agree']).mean():.1f}%; inside the "
+          f"all-dims alignment's own steps (its model sequence and step boundaries given): "
+          f"{100 * np.concatenate(bounds['within']).mean():.1f}%, and with the states timed "
+          f"by their expected durations alone: "
+          f"{100 * np.concatenate(bounds['timed']).mean():.1f}%")
     stream = np.concatenate(frames_all)
     dec = rec.decoder
     dec.reset()

@@ -274,7 +274,8 @@ def format_per_take(result) -> str:
                        f"{d['corr']:6.1f} {d['acc']:6.1f} {d['longest_run_s']:6.2f}")
     lines.append(f"{'mean':34s}" + "".join(f"{rows[c]['rot_deg']:10.2f}" for _, c in cols))
     acc = [d["acc"] for d in result["decode"].values()]
-    lines.append(f"steps %Acc per take: min {min(acc):.1f}, mean {np.mean(acc):.1f}; "
+    lines.append(f"steps %Acc per take: min {min(acc):.1f}, mean {np.mean(acc):.1f}, "
+                 f"{sum(a >= 90.0 for a in acc)} of {len(acc)} takes at 90 or more; "
                  f"shrinkage chosen by leave-one-take-out: {tuning.get('shrinkage')} "
                  f"(input deltas {tuning.get('input_deltas')}, CV error "
                  f"{tuning.get('error_deg', float('nan')):.2f} deg)")

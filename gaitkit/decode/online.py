@@ -236,6 +236,7 @@ class OnlineDecoder:
         # same model instance, by a transition or a re-synchronisation)
         self._onward = self._same_inst & (num[None, :] >= num[:, None])
         self._succ_within = succ & self._onward
+        self._behind = self._same_inst & ~self._onward
         self._dmin_state = np.ones(S, dtype=np.intp)
         self._dmax_state = np.full(S, np.iinfo(np.intp).max, dtype=np.intp)
         if self.durations:
@@ -299,8 +300,10 @@ class OnlineDecoder:
         step's shortest duration), choosing the best partial score among
         those states, unless the best state of all is more than `resync`
         log units per observed dimension ahead: then it re-synchronises
-        there.  Once the decided step is as long as its longest, it must
-        end, and a re-synchronisation may not restart the same model.  The partial paths
+        there, though never to an earlier state of the decided step (a
+        restart of its model with no other step between).  Once the
+        decided step is as long as its longest, it must end, and a
+        re-synchronisation may not restart the same model either.  The partial paths
         flip between near-equal hypotheses from frame to frame; following
         one path keeps a flip from counting as a step.
         """
@@ -319,6 +322,10 @@ class OnlineDecoder:
             else:
                 np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j],
                               out=ok)
+                # nor re-synchronise back inside the step: that would restart
+                # the model with no other step between (in an alternating
+                # network, an inserted step and a deleted one)
+                best = int(np.where(self._behind[j], -np.inf, delta).argmax())
             ok &= self._succ[j]
             local = int(np.where(ok, delta, -np.inf).argmax())
             nxt = local

@@ -213,7 +213,7 @@ class ReconstructorOptions:
         high=1e6, toml=("decode", "resync"))
     step_bounds: bool = _setting(
         True, "Bound the decoder's step durations by the training steps (0.6x the median "
-        "to 1.3x the longest).", toml=("decode", "step_bounds"))
+        "to 1.1x the longest).", toml=("decode", "step_bounds"))
     network: str = _setting(
         "alternating", "Recognition network without end: alternating steps (L R L ...) or a "
         "free loop of the step models.", choices=("alternating", "free-loop"),

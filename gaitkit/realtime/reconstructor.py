@@ -279,7 +279,7 @@ def calibration_prior(takes) -> np.ndarray:
 #: Step-duration bounds relative to the training steps: the shortest allowed
 #: is this fraction of the median step, the longest this multiple of the
 #: longest step.
-STEP_MIN_OF_MEDIAN, STEP_MAX_OF_LONGEST = 0.6, 1.3
+STEP_MIN_OF_MEDIAN, STEP_MAX_OF_LONGEST = 0.6, 1.1
 
 
 def training_step_frames(manifest) -> dict:

@@ -91,11 +91,13 @@ def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
     """The decoded steps of a take in one line, and a warning for a lock-up.
 
     A decoded step may be somewhat longer than every training step (the
-    decoder's duration bounds allow 1.3x the longest,
-    :data:`~gaitkit.realtime.reconstructor.STEP_MAX_OF_LONGEST`); a lock-up
-    is a run longer than that, or, under the bounds, steps cut at that
-    longest allowed length twice or more in a row (the bound, not the
-    input, moves the decoder on).
+    decoder's duration bounds allow
+    :data:`~gaitkit.realtime.reconstructor.STEP_MAX_OF_LONGEST` times the
+    longest); a lock-up is a run longer than that, or, under the bounds
+    (which no run outlasts), a model held as long as the bound allows and
+    come back to after a step shorter than the shortest allowed, twice or
+    more: the bound, not the input, moves the decoder off it.  A step at
+    the bound alone is no lock-up (the slowest walker's steps reach it).
 
     Parameters
     ----------
@@ -111,15 +113,17 @@ def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
         The take, for the message.
     bounds : dict of str to (int, int), optional
         The decoder's step-duration bounds in frames (``OnlineDecoder.durations``);
-        without them a step may last 1.3x the longest training step.
+        without them a step may last ``STEP_MAX_OF_LONGEST`` times the
+        longest training step.
 
     Returns
     -------
     dict
         ``steps``, ``frames``, ``longest_run_s`` (seconds on one model),
         ``longest_training_step_s`` and ``longest_allowed_step_s`` (or
-        None), ``pinned_steps`` (steps cut at the longest allowed length)
-        and the line ``summary``.  Warns
+        None), ``pinned_steps`` (steps cut at the longest allowed length),
+        ``locked`` (those of them the decoder came back to after a step
+        shorter than the shortest allowed) and the line ``summary``.  Warns
         (:class:`~gaitkit.errors.GaitkitWarning`) on a lock-up.
     """
     n, runs, start = len(labels), [], 0
@@ -140,12 +144,13 @@ def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
     # steps cut at the bound, not counting a take's last (cut by its end)
     pinned = [k for k, (_, r, _) in enumerate(runs[:-1])
               if bounds and limits[k] is not None and r >= limits[k]]
-    pinned_set = set(pinned)
-    in_a_row = next((k for k in pinned if k + 1 in pinned_set), None)
+    shortest = {m: int(lo) for m, (lo, _) in (bounds or {}).items()}
+    locked = [k for k in pinned if k + 2 < len(runs) and runs[k + 2][2] == runs[k][2]
+              and runs[k + 1][1] < shortest.get(runs[k + 1][2], 0)]
     out = {"steps": len(runs), "frames": n, "longest_run_s": run / frame_rate,
            "longest_training_step_s": None if longest is None else longest / frame_rate,
            "longest_allowed_step_s": None if cap is None else cap / frame_rate,
-           "pinned_steps": len(pinned)}
+           "pinned_steps": len(pinned), "locked": len(locked)}
     out["summary"] = (f"{len(runs)} steps recognised in {n} frames; longest run on one model "
                       f"{run / frame_rate:.1f} s")
     if over:
@@ -155,15 +160,14 @@ def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
                       f"longer than a step may last ({limits[k] / frame_rate:.1f} s, "
                       f"{STEP_MAX_OF_LONGEST}x the longest training step): the decoded steps "
                       f"(and the legs) are likely wrong there", GaitkitWarning, stacklevel=2)
-    elif in_a_row is not None:
-        k = in_a_row
-        row = 1
-        while k + row in pinned_set:
-            row += 1
-        warnings.warn(f"{name}: {row} steps in a row from {runs[k][0] / frame_rate:.1f} s "
-                      f"lasted the longest a step may ({limits[k] / frame_rate:.1f} s): the "
-                      f"decoder followed its duration bound, not the input; the decoded steps "
-                      f"(and the legs) are likely wrong there", GaitkitWarning, stacklevel=2)
+    elif len(locked) >= 2:
+        k = locked[0]
+        warnings.warn(f"{name}: {len(locked)} times from {runs[k][0] / frame_rate:.1f} s the "
+                      f"decoder held {runs[k][2]} as long as a step may "
+                      f"({limits[k] / frame_rate:.1f} s) and came back to it after a step "
+                      f"shorter than the shortest allowed: it followed its duration bound, "
+                      f"not the input; the decoded steps (and the legs) are likely wrong "
+                      f"there", GaitkitWarning, stacklevel=2)
     return out
 
 

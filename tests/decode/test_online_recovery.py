@@ -174,3 +174,24 @@ def test_no_decided_step_is_longer_than_the_longest_allowed(seed, d_max, resync)
     x = np.random.default_rng(seed).uniform(-8.0, 8.0, size=(150, 1))
     dec = OnlineDecoder(net, durations={"L": (3, d_max), "R": (3, d_max)}, resync=resync)
     assert max(_steps(dec, dec.viterbi_states(x))) <= d_max
+
+
+def test_a_resync_never_goes_back_inside_the_decided_step():
+    # L's three states in turn, then frames at L's middle state again: the
+    # best partial path is the one that stayed in L[3], but the decision
+    # path may not go back inside its step -- in the alternating network
+    # that would be an L step with no R step before it
+    net = alternating(_graded_model_set(), ["L", "R"])
+    x = np.r_[np.full(4, 1.0), np.full(4, 4.0), np.full(2, 7.0), np.full(10, 4.0)][:, None]
+    dec = OnlineDecoder(net, durations={"L": (2, 30), "R": (2, 30)}, resync=3.0)
+    decided = dec.viterbi_states(x)
+    num = np.asarray(net.state_num)[decided]
+    model = np.array([str(m) for m in net.state_model[decided]])
+    assert list(num[:10]) == [2] * 4 + [3] * 4 + [4] * 2
+    same = model[1:] == model[:-1]
+    assert not np.any(same & (num[1:] < num[:-1]))
+    # without the rule the decision goes back to L[3]
+    dec._behind[:] = False
+    again = dec.viterbi_states(x)
+    assert np.any((np.asarray(net.state_num)[again][1:] < np.asarray(net.state_num)[again][:-1])
+                  & (net.state_model[again][1:] == net.state_model[again][:-1]))
