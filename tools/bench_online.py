@@ -27,7 +27,10 @@ Parts:
 (c) with ``--model-dir M --corpus C`` (e.g. the folders of
     ``python tools/evaluate_bandai.py --both-splits``): the reconstructor's
     default decoder against the paper's, per test take, with the per-frame
-    time and the memory after 100,000 frames.
+    time and the memory after 100,000 frames; and the bounds on the state
+    agreement from the decoder's observed dimensions: the offline Viterbi
+    on them, and the states inside the all-dimension alignment's own steps
+    (:func:`forced_within_steps`, :func:`proportional_within_steps`).
 
 Run from the project root::
 
