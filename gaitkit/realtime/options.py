@@ -251,6 +251,12 @@ class ReconstructorOptions:
         "hard", "Map each frame with its decoded state (hard) or with every state weighted "
         "by the decoder's posteriors (soft).", choices=("hard", "soft"),
         toml=("synthesis", "assignment"))
+    mixture_mapping: str = _setting(
+        "moment", "How a state with several mixture components maps the input (a mixture "
+        "of regressions, each component weighted by its posterior given the input): moment "
+        "(the moment-matched Gaussian), best (the best component's conditional) or heaviest "
+        "(the component of largest weight whatever the input, as HMGenS).",
+        choices=("moment", "best", "heaviest"), toml=("synthesis", "mixture_mapping"))
     calibration: str = _setting(
         "none", "Causal input calibration: none, offset (mean of the first seconds) or "
         "adaptive (moving average).", choices=("none", "offset", "adaptive"),

@@ -39,7 +39,8 @@ from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh
 from gaitkit.realtime.options import ReconstructorOptions
-from gaitkit.synth.mapping import StateMapping, stacked_dims, state_gaussian
+from gaitkit.synth.mapping import stacked_dims
+from gaitkit.synth.mixmap import MixtureMapping, mapping_of_model_set
 from gaitkit.synth.reactive import RecursiveFullMLPG, RecursiveMLPG, WindowMLPG
 from gaitkit.synth.windows import as_windows
 
@@ -364,14 +365,13 @@ class Reconstructor:
         self._phase = self._phase and n_windows >= 2
         self.decoder = OnlineDecoder(net, dims=dec_dims, strategy=strategy, lag=lag,
                                      durations=bounds, resync=resync)
-        # mapping, once per state and mask
-        gaussians, state_labels = [], []
-        for hmm, k, state in model_set.emitting_states():
-            gaussians.append(state_gaussian(state))
-            state_labels.append((hmm.name, k))
+        # mapping, once per state and mask (mixture states: a mixture of
+        # regressions, unless mixture_mapping is heaviest)
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
-        self.mapping = StateMapping(gaussians, map_x, y_dims, covariance=covariance,
-                                    labels=state_labels, warn=False, shrinkage=shrinkage)
+        self.mapping = mapping_of_model_set(model_set, map_x, y_dims, feed=o.mixture_mapping,
+                                            covariance=covariance, warn=False,
+                                            shrinkage=shrinkage)
+        self._mixture = isinstance(self.mapping, MixtureMapping)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
@@ -494,6 +494,8 @@ class Reconstructor:
     def _map_soft(self, weights, x):
         """Posterior-weighted sum of every state's ``(P mean, P)``."""
         m = self.mapping
+        if self._mixture:
+            return m.map_soft_weighted(weights, x)
         wm = weights @ m.weighted_offsets
         if m.nx:
             wm = wm + np.tensordot(weights, m.weighted_regressions, axes=1) @ x
@@ -695,6 +697,13 @@ class Reconstructor:
             net_states = np.array([d.index for d in decisions], dtype=np.intp)
         m = self.mapping
         s = self._net_to_map[net_states]
+        if self._mixture:
+            outputs = self.engine.run_weighted(*m.map_sequence_weighted(
+                s, obs if self.options["mapping"] else obs[:, :0]))
+            self.frames_in = self.frames_out = n
+            self._flushed = True
+            return (outputs, [self._net_labels[j] for j in net_states],
+                    self._net_state_num[net_states])
         wm = m.weighted_offsets[s]
         if self.options["mapping"] and m.nx:
             # one product per state used: the frames sorted by state
