@@ -37,6 +37,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -81,6 +82,14 @@ def grow(corpus_dir, source_dir, target_dir, n_mix, config, rounds, seen) -> dic
         each round and the trainer's regularisation warnings of each round.
     """
     src, dst = ModelDir(source_dir), ModelDir(target_dir)
+    with open(src.hmmdefs, "rb") as f:
+        key = hashlib.sha256(f.read() + f"MU {n_mix}, {rounds} rounds".encode()).hexdigest()
+    record = dst.join("grow.json")
+    if os.path.isfile(record) and os.path.isfile(dst.hmmdefs):
+        with open(record, encoding="utf-8") as f:
+            done = json.load(f)
+        if done.get("key") == key:
+            return dict(done["report"], skipped=True)
     dst.create()
     for name in SHARED_FILES:
         if os.path.isfile(src.join(name)):
@@ -130,6 +139,7 @@ def grow(corpus_dir, source_dir, target_dir, n_mix, config, rounds, seen) -> dic
     dst.install_final(rounds)
     ms = read_mmf([dst.hmmdefs])
     report["components"] = components_per_state(ms)
+    EB.write_json(record, {"key": key, "report": report})
     return report
 
 

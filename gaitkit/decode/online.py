@@ -49,7 +49,7 @@ import numpy as np
 
 from gaitkit.decode import network as netmod
 from gaitkit.decode.network import WITHIN, RecognitionNetwork
-from gaitkit.decode.viterbi import StateScorer
+from gaitkit.decode.viterbi import StateScorer, mixture_log_sum
 from gaitkit.errors import GaitkitError
 
 __all__ = ["OnlineDecoder", "FrameDecision", "STRATEGIES"]
@@ -97,10 +97,14 @@ class _FrameScorer:
         self.dims = scorer.dims
         self.n_dims = scorer.n_dims
         self.full_dim = scorer.full_dim
-        self.simple = len(scorer.streams) == 1 and scorer.streams[0][5]
+        # one stream: every component scored at once (mixture states then
+        # summed per state in the log domain)
+        self.simple = len(scorer.streams) == 1
         self.scorer = scorer
         if self.simple:
-            cols, bank, _, _, sweights, _ = scorer.streams[0]
+            cols, bank, _, log_w, sweights, single = scorer.streams[0]
+            self.log_w = None if single else log_w
+            self.table = scorer._mix_index[0]
             self.sweights = sweights
             self.weighted = not np.all(sweights == 1.0)
             self.full = bank.full
@@ -124,6 +128,8 @@ class _FrameScorer:
             out = -0.5 * (maha + self.gconsts)
         else:
             out = -0.5 * (self.inv_var @ (x * x) - self.mu_w2 @ x + self.const)
+        if self.log_w is not None:
+            out = mixture_log_sum((out + self.log_w)[None], self.table)[0]
         if self.weighted:
             out *= self.sweights
         return out
@@ -138,6 +144,8 @@ class _FrameScorer:
             out = -0.5 * (np.einsum("utm,utm->tu", z, z) + self.gconsts)
         else:
             out = -0.5 * ((x * x) @ self.inv_var.T - x @ self.mu_w2.T + self.const)
+        if self.log_w is not None:
+            out = mixture_log_sum(out + self.log_w, self.table)
         if self.weighted:
             out *= self.sweights
         return out

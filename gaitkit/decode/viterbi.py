@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 from gaitkit.decode.network import (
     MODEL_BOUNDARY,
@@ -31,6 +30,42 @@ from gaitkit.htk.label import AuxLabel, Label
 
 __all__ = ["StateScorer", "Alignment", "Segment", "viterbi", "decode", "align",
            "transcription_labels"]
+
+
+def _component_table(comp_pdf, n_pdfs):
+    """``(n_pdfs, K_max)`` indices of each state's components, padded with
+    ``len(comp_pdf)`` (the column of -inf that :meth:`StateScorer.log_output`
+    appends)."""
+    counts = np.bincount(comp_pdf, minlength=n_pdfs)
+    table = np.full((n_pdfs, max(int(counts.max()), 1)), comp_pdf.size, dtype=np.intp)
+    for p in range(n_pdfs):
+        sel = np.flatnonzero(comp_pdf == p)
+        table[p, :sel.size] = sel
+    return table
+
+
+def mixture_log_sum(log_terms, table) -> np.ndarray:
+    """Log-sum-exp over each state's weighted components.
+
+    Parameters
+    ----------
+    log_terms : ndarray, shape (T, C)
+        ``log w + log N(x)`` of every component.
+    table : ndarray of int, shape (n_pdfs, K_max)
+        Each state's component columns, padded with ``C``
+        (:func:`_component_table`).
+
+    Returns
+    -------
+    ndarray, shape (T, n_pdfs)
+        ``-inf`` for a state without a live component.
+    """
+    padded = np.concatenate([log_terms, np.full((log_terms.shape[0], 1), -np.inf)], axis=1)
+    terms = padded[:, table]                                   # (T, n_pdfs, K_max)
+    top = np.max(terms, axis=2)
+    shift = np.where(np.isfinite(top), top, 0.0)
+    with np.errstate(divide="ignore"):
+        return shift + np.log(np.sum(np.exp(terms - shift[:, :, None]), axis=2))
 
 
 class StateScorer:
@@ -87,6 +122,7 @@ class StateScorer:
         self.n_dims = int(obs.size)
         self.full_dim = total
         self.streams = []      # (columns in the observed vector, bank, comp_pdf, log_w, stream weight per pdf)
+        self._mix_index = []   # per stream: (n_pdfs, K_max) component table, or None
         offset = 0
         for s, width in enumerate(widths):
             local = obs[(obs >= offset) & (obs < offset + width)] - offset
@@ -122,6 +158,7 @@ class StateScorer:
             single = np.array_equal(comp_pdf, np.arange(self.n_pdfs)) and \
                 np.allclose(log_w, 0.0, atol=0.0)
             self.streams.append((cols, bank, comp_pdf, np.asarray(log_w), sweights, single))
+            self._mix_index.append(None if single else _component_table(comp_pdf, self.n_pdfs))
         if arithmetic == "htk" and not (len(self.streams) == 1
                                         and self.n_dims == total
                                         and np.all(self.streams[0][4] == 1.0)):
@@ -154,18 +191,16 @@ class StateScorer:
         if self.arithmetic == "htk":
             return self._htk_float32(x)
         out = np.zeros((x.shape[0], self.n_pdfs))
-        for cols, bank, comp_pdf, log_w, sweights, single in self.streams:
+        for (cols, bank, comp_pdf, log_w, sweights, single), table in zip(self.streams,
+                                                                          self._mix_index):
             ll = bank.log_likelihoods(x[:, cols])
             if single:
                 out += sweights * ll
             else:
-                lw = ll + log_w
-                acc = np.full((x.shape[0], self.n_pdfs), -np.inf)
-                for p in range(self.n_pdfs):
-                    sel = comp_pdf == p
-                    if sel.any():
-                        acc[:, p] = logsumexp(lw[:, sel], axis=1)
-                out += sweights * acc
+                # log-sum-exp over each state's components at once: the
+                # table pads with a column of -inf (one gather, no loop over
+                # states; scipy's logsumexp per state cost ~0.3 ms a frame)
+                out += sweights * mixture_log_sum(ll + log_w, table)
         return out
 
 

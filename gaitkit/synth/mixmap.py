@@ -45,7 +45,6 @@ likelihood of the component.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import logsumexp
 
 from gaitkit.errors import GaitkitError
 from gaitkit.hmm.gaussian import marginal
@@ -136,6 +135,7 @@ class MixtureMapping:
         self.feed = feed
         self.n_components = np.array([len(c) for c in states], dtype=np.intp)
         self.starts = np.concatenate([[0], np.cumsum(self.n_components)]).astype(np.intp)
+        self._bounds = [(int(a), int(b)) for a, b in zip(self.starts[:-1], self.starts[1:])]
         flat = [g for comps in states for _, g in comps]
         weights = np.array([w for comps in states for w, _ in comps], dtype=np.float64)
         if not np.all(weights > 0) or not np.all(np.isfinite(weights)):
@@ -222,11 +222,18 @@ class MixtureMapping:
         x = self._x(x)
         if not self._observes:
             lp = np.broadcast_to(self.log_weights[a:b], x.shape[:-1] + (b - a,))
+        elif x.ndim == 1:
+            # one frame (the realtime path): K products of (nx,) by (nx, nx)
+            z = np.matmul((x - self.mu_x[a:b])[:, None, :], self.chol_x[a:b])[:, 0, :]
+            lp = self.log_norms[a:b] - 0.5 * np.sum(z * z, axis=-1)
         else:
-            d = x[..., None, :] - self.mu_x[a:b]                          # (..., K, nx)
-            z = np.einsum("...kn,knm->...km", d, self.chol_x[a:b])
-            lp = self.log_norms[a:b] - 0.5 * np.einsum("...km,...km->...k", z, z)
-        return lp - logsumexp(lp, axis=-1, keepdims=True)
+            d = x[None, :, :] - self.mu_x[a:b, None, :]                  # (K, T, nx)
+            z = np.matmul(d, self.chol_x[a:b])
+            lp = self.log_norms[a:b] - 0.5 * np.sum(z * z, axis=-1).T     # (T, K)
+        # normalised in the log domain (numpy's own max shift: scipy's
+        # logsumexp costs ~10x more per call, too much per frame)
+        top = np.max(lp, axis=-1, keepdims=True)
+        return lp - (top + np.log(np.sum(np.exp(lp - top), axis=-1, keepdims=True)))
 
     def posteriors(self, state_index, x) -> np.ndarray:
         """``g_k(x)``: :meth:`log_posteriors`, exponentiated (sums to 1)."""
@@ -274,12 +281,20 @@ class MixtureMapping:
             A read-only view of a precomputed precision for a one-component
             state and with ``feed="best"``.
         """
-        a, b = self.starts[state_index], self.starts[state_index + 1]
+        a, b = self._bounds[state_index]
         c = self.components
-        if b - a == 1 or self.feed == "best":
-            k = a if b - a == 1 else a + int(np.argmax(self.log_posteriors(state_index, x)))
+        if b - a == 1:
+            return c.weighted_offsets[a] + c.weighted_regressions[a] @ x, c.precisions[a]
+        if self._observes:
+            z = np.matmul((x - self.mu_x[a:b])[:, None, :], self.chol_x[a:b])[:, 0, :]
+            lp = self.log_norms[a:b] - 0.5 * np.sum(z * z, axis=-1)
+        else:
+            lp = self.log_weights[a:b]
+        if self.feed == "best":
+            k = a + int(np.argmax(lp))
             return c.weighted_offsets[k] + c.weighted_regressions[k] @ x, c.precisions[k]
-        return self._moment_weighted(a, b, self.posteriors(state_index, x)[None], x[None])
+        g = np.exp(lp - lp.max())
+        return self._moment_frame(a, b, g / g.sum(), x)
 
     def map(self, state_index, x):
         """The mapped model of one frame: ``(mean, P)``.
@@ -299,11 +314,29 @@ class MixtureMapping:
             return wm / prec, prec
         return np.linalg.solve(prec, wm), prec
 
+    def _moment_frame(self, a, b, g, x):
+        """``(P m, P)`` of the moment-matched Gaussian of one frame: `g` (K,),
+        `x` (nx,)."""
+        c = self.components
+        means = c.offsets[a:b] + c.regressions[a:b] @ x                   # (K, ny)
+        mean = g @ means
+        dm = means - mean
+        if self.covariance == "diag" and self.diag_precision == "variance":
+            prec = 1.0 / (g @ (self._cond_var[a:b] + dm * dm))
+            return prec * mean, prec
+        cov = np.tensordot(g, c.covariances[a:b], axes=1) + (dm.T * g) @ dm
+        full = np.linalg.inv(0.5 * (cov + cov.T))
+        full = 0.5 * (full + full.T)
+        if self.covariance == "full":
+            return full @ mean, full
+        prec = np.diagonal(full).copy()
+        return prec * mean, prec
+
     def _moment_weighted(self, a, b, g, x):
         """``(P m, P)`` of the moment-matched Gaussians of T frames of one state.
 
-        `g` (T, K) posteriors, `x` (T, nx); returns (ny,)-shaped rows for
-        T = 1 (the per-frame path) and (T, ...) otherwise.
+        `g` (T, K) posteriors, `x` (T, nx); returns shapes (T, ny) and
+        (T, ny) or (T, ny, ny).
         """
         c = self.components
         means = c.offsets[a:b] + np.einsum("kyn,tn->tky", c.regressions[a:b], x)   # (T, K, ny)
@@ -324,8 +357,6 @@ class MixtureMapping:
             else:
                 prec = np.diagonal(full, axis1=1, axis2=2).copy()
                 wm = prec * mean
-        if x.shape[0] == 1:
-            return wm[0], prec[0]
         return wm, prec
 
     def map_sequence_weighted(self, state_indices, x):
@@ -363,9 +394,7 @@ class MixtureMapping:
                 prec[rows] = c.precisions[k]
             else:
                 g = self.posteriors(state, xs)
-                w, p = self._moment_weighted(a, b, g, xs)
-                wm[rows], prec[rows] = w.reshape(rows.size, -1), p.reshape(
-                    (rows.size,) + prec.shape[1:])
+                wm[rows], prec[rows] = self._moment_weighted(a, b, g, xs)
         return wm, prec
 
     def map_sequence(self, state_indices, x):
