@@ -20,7 +20,7 @@ temporary folder first (about a minute: the default recipe, 11 styles x 3
 takes, full covariance).  Run from the project root::
 
     OPENBLAS_NUM_THREADS=1 python tools/bench_reconstructor.py [--model-dir M --corpus C]
-        [--busy] [--gc-freeze]
+        [--busy] [--gc-freeze] [--mixture-mapping moment|best|heaviest]
 """
 from __future__ import annotations
 
@@ -95,6 +95,10 @@ def _limited_push_times(rec, takes):
     return np.array(out)
 
 
+def _mixture(args) -> dict:
+    return {"mixture_mapping": args.mixture_mapping} if args.mixture_mapping else {}
+
+
 def _pct(seconds):
     us = np.asarray(seconds) * 1e6
     return float(np.median(us)), float(np.percentile(us, 99))
@@ -113,6 +117,9 @@ def main(argv=None) -> int:
                          "per-push BLAS limit")
     ap.add_argument("--only", help="comma-separated configuration numbers (1-based)")
     ap.add_argument("--json", help="write the table as JSON")
+    ap.add_argument("--mixture-mapping", choices=("moment", "best", "heaviest"),
+                    help="how mixture states map the input, in every configuration "
+                         "(default: the reconstructor's)")
     args = ap.parse_args(argv)
     busy = None
     if args.busy:
@@ -150,7 +157,7 @@ def _run(args) -> int:
             keep = {int(v) for v in args.only.split(",")}
             configs = [c for c in configs if c[0] in keep]
         for _, (name, opts) in configs:
-            rec = Reconstructor.from_model_dir(models, **opts)
+            rec = Reconstructor.from_model_dir(models, **dict(_mixture(args), **opts))
             takes = _inputs(corpus, manifest, rec)
             rec.replay(takes[0][:50], timed=True)                 # warm up both paths
             rec.replay(takes[0][:50])
@@ -184,7 +191,7 @@ def _run(args) -> int:
             for k, (med, p99) in extra.items():
                 print(f"paper set-up, {k:28s} median {med:7.1f} us  p99 {p99:7.1f} us")
         # memory: stream one take over and over, compare the heap early and late
-        rec = Reconstructor.from_model_dir(models)
+        rec = Reconstructor.from_model_dir(models, **_mixture(args))
         x = _inputs(corpus, manifest, rec)[0]
         rec.reset()
         tracemalloc.start()
