@@ -39,7 +39,10 @@ mapping says so with a :class:`~gaitkit.errors.GaitkitWarning` and
 
 States with several mixture components (or streams) are reduced as HMGenS
 does: per stream the component of largest weight, streams concatenated
-(block-diagonal).
+(block-diagonal).  The mixture of regressions over every component, each
+weighted by its posterior given the input, is
+:class:`gaitkit.synth.mixmap.MixtureMapping` (the reconstructor's
+``mixture_mapping`` option).
 """
 from __future__ import annotations
 

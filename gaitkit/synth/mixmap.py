@@ -120,8 +120,6 @@ class MixtureMapping:
         True when every regression is zero (diagonal models).
     """
 
-    mixture = True
-
     def __init__(self, states, x_dims, y_dims, *, feed="moment", covariance="diag",
                  diag_precision="variance", labels=None, condition=True, shrinkage=0.0):
         states = [list(s) for s in states]
@@ -132,6 +130,11 @@ class MixtureMapping:
         empty = [s for s, comps in enumerate(states) if not comps]
         if empty:
             raise GaitkitError(f"state {empty[0]} has no component")
+        self.n_states = len(states)
+        self.labels = list(labels) if labels is not None else list(range(self.n_states))
+        if len(self.labels) != self.n_states:
+            raise GaitkitError(f"{len(self.labels)} labels for {self.n_states} states")
+        self._index = {lab: i for i, lab in enumerate(self.labels)}
         self.feed = feed
         self.n_components = np.array([len(c) for c in states], dtype=np.intp)
         self.starts = np.concatenate([[0], np.cumsum(self.n_components)]).astype(np.intp)
@@ -152,11 +155,6 @@ class MixtureMapping:
         self.nx, self.ny = c.nx, c.ny
         self.condition, self.shrinkage = c.condition, c.shrinkage
         self.identity = c.identity
-        self.n_states = len(states)
-        self.labels = list(labels) if labels is not None else list(range(self.n_states))
-        if len(self.labels) != self.n_states:
-            raise GaitkitError(f"{len(self.labels)} labels for {self.n_states} states")
-        self._index = {lab: i for i, lab in enumerate(self.labels)}
         # the posterior's terms: each component's marginal of x
         self._observes = bool(condition) and self.nx > 0
         n_comp = len(flat)
@@ -170,8 +168,11 @@ class MixtureMapping:
                 try:
                     self.chol_x[k] = np.linalg.cholesky(prec)
                 except np.linalg.LinAlgError:
-                    raise GaitkitError(f"component {k}: the marginal covariance of the "
-                                       f"observed dimensions is not positive definite") from None
+                    s = int(np.searchsorted(self.starts, k, side="right")) - 1
+                    raise GaitkitError(f"state {self.labels[s]!r}, component "
+                                       f"{k - self.starts[s] + 1}: the marginal covariance of "
+                                       f"the observed dimensions is not positive "
+                                       f"definite") from None
                 self.mu_x[k] = mg.mean
                 # gconst from the factor: n log 2 pi - log|P_xx|
                 log_det_prec = 2.0 * np.sum(np.log(np.diag(self.chol_x[k])))
