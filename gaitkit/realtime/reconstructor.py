@@ -12,7 +12,9 @@ the corpus manifest's ``mask.input_static``):
    the model and state from the observed dimensions only;
 4. the covariance-based mapping (:class:`gaitkit.synth.mapping.StateMapping`)
    turns that state's Gaussian into the model of the output statics,
-   deltas and accelerations given the input frame;
+   deltas and accelerations given the input frame (a state with several
+   mixture components: :class:`gaitkit.synth.mixmap.MixtureMapping`, the
+   ``mixture_mapping`` option);
 5. the mapped model enters the reactive MLPG engine (a P/C/F state queue,
    :class:`gaitkit.synth.reactive.WindowMLPG`, or the recursive engine),
    which returns the output frames that became ready.
