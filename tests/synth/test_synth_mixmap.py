@@ -58,6 +58,7 @@ def test_worked_example_two_components():
     np.testing.assert_allclose(got_prec, [1.0 / var], rtol=1e-12)
     wm, prec = mm.map_weighted(0, x)
     np.testing.assert_allclose(wm, [mean / var], rtol=1e-12)
+    np.testing.assert_allclose(prec, [1.0 / var], rtol=1e-12)
     # the full engine gets the inverse of the same 1 x 1 covariance
     full = MixtureMapping([[C1, C2]], [0], [1], covariance="full")
     np.testing.assert_allclose(full.map_weighted(0, x)[1], [[1.0 / var]], rtol=1e-12)
@@ -218,6 +219,7 @@ def test_sequence_and_soft_mapping_agree_with_the_per_frame_one(seed, covariance
     if feed == "moment" and covariance == "full":
         m, cov = mm.conditional_moments(s[0], x[0])
         np.testing.assert_allclose(np.linalg.inv(cov), prec[0], rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(m, means[0], rtol=1e-9, atol=1e-12)
     weights = rng.dirichlet(np.ones(3))
     w_soft, p_soft = mm.map_soft_weighted(weights, x[0])
     parts = [mm.map_weighted(k, x[0]) for k in range(3)]
