@@ -280,7 +280,7 @@ def test_train_cli_grows_full_mixtures_and_tunes_the_final_round(tiny, tmp_path)
     tuning = json.loads((models / "tuning.json").read_text())
     stamp = json.loads((models / ".stamps" / "tune.json").read_text())
     assert stamp["key"] == train_module._Stages(folder).key(
-        "tune", [list(train_module.SHRINKAGE_GRID)],
+        "tune", [list(train_module.SHRINKAGE_GRID), "calibration_prior"],
         [str(models / "mix2" / "hmmdefs")] + [
             os.path.abspath(folder.manifest().param_path(tiny.corpus, f))
             for f in folder.manifest().takes_of("train")])
