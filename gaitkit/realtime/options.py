@@ -203,8 +203,9 @@ class ReconstructorOptions:
         toml=("decode", "lag"))
     decoder_input: str = _setting(
         "phase", "What the decoder observes: phase (the input statics, offset-calibrated "
-        "over their first 2 s, and their causal differences; no delay) or mapping (the "
-        "mapping's input, the paper's).", choices=("phase", "mapping"),
+        "over their first 2 s with the training takes' prior, and their causal "
+        "differences; no delay), phase-raw (the same uncalibrated) or mapping (the "
+        "mapping's input, the paper's).", choices=("phase", "phase-raw", "mapping"),
         toml=("decode", "decoder_input"))
     resync: float = _setting(
         3.0, "Re-synchronisation margin of the decision path, log units per observed "
@@ -212,7 +213,7 @@ class ReconstructorOptions:
         high=1e6, toml=("decode", "resync"))
     step_bounds: bool = _setting(
         True, "Bound the decoder's step durations by the training steps (0.6x the median "
-        "to 1.3x the longest).", toml=("decode", "step_bounds"))
+        "to 1.1x the longest).", toml=("decode", "step_bounds"))
     network: str = _setting(
         "alternating", "Recognition network without end: alternating steps (L R L ...) or a "
         "free loop of the step models.", choices=("alternating", "free-loop"),
@@ -259,7 +260,8 @@ class ReconstructorOptions:
         choices=("moment", "best", "heaviest"), toml=("synthesis", "mixture_mapping"))
     calibration: str = _setting(
         "none", "Causal input calibration: none, offset (mean of the first seconds) or "
-        "adaptive (moving average).", choices=("none", "offset", "adaptive"),
+        "adaptive (moving average); the decoder's phase input is then calibrated the same "
+        "way.", choices=("none", "offset", "adaptive"),
         toml=("synthesis", "calibration"))
     calibration_seconds: float = _setting(
         2.0, "Seconds the calibration averages over.", low=0.05, high=600.0, units="s",
