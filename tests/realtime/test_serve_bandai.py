@@ -40,7 +40,7 @@ def test_a_bandai_take_streamed_through_serve_equals_file_replay(bandai_model, b
         thread = server.serve_in_thread()
         result = replay_file(take_path, server.address, fast=True, manifest=models)
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
     rec = Reconstructor.from_model_dir(models)
     take = load_take(take_path, input_names=rec.input_names,
                      spec=read_manifest_spec(models))

@@ -106,7 +106,7 @@ def test_streamed_take_equals_file_replay(model_dir):
         thread = server.serve_in_thread()
         result = replay_file(model_dir / "walk.bvh", server.address, fast=True)
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
     take = load_take(model_dir / "walk.bvh", input_names=COLUMNS[:3])
     expected = _file_replay(model_dir, take.frames, future=2)
     assert len(expected) == N_FRAMES and result.delay_frames == 2
@@ -124,7 +124,7 @@ def test_two_performers_at_once_equal_their_file_replays(model_dir):
         ra, rb = replay_streams([take, Take(other, 30.0, "reversed")], server.address,
                                 fast=True, window=4)
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
     _same(ra, _file_replay(model_dir, take.frames))
     _same(rb, _file_replay(model_dir, other))
 
@@ -201,7 +201,7 @@ def test_corpus_parameter_file_with_the_manifest_sends_the_input_statics(model_d
         thread = server.serve_in_thread()
         result = replay_file(path, server.address, fast=True, manifest=model_dir)
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
     _same(result, _file_replay(model_dir, data[:, :3]))
 
 

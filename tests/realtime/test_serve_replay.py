@@ -51,7 +51,7 @@ def running():
     yield start
     for server, thread in started:
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
         server.close()
 
 
@@ -112,7 +112,7 @@ def test_lost_frames_are_counted_with_the_servers_errors(running):
         result = replay(Take(frames, 30.0), server.address, fast=True, timeout=0.3)
     finally:
         server.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
         server.close()
     assert n_refused > 0
     # refused frames never enter the reconstructor: the later indices shift down

@@ -390,7 +390,7 @@ def server():
     thread = srv.serve_in_thread()
     yield srv
     srv.stop()
-    thread.join(timeout=5)
+    thread.join(timeout=30)
     srv.close()
     assert not thread.is_alive()
 
@@ -462,7 +462,7 @@ def test_udp_send_to_another_port():
             sender.sendto(encode_message("/gaitkit/frame", list(frame)), srv.address)
             outs.append(decode_packet(receiver.recv(65536)))
         srv.stop()
-        thread.join(timeout=5)
+        thread.join(timeout=30)
     _assert_same_as_offline(outs, offline(frames))
 
 
@@ -472,7 +472,7 @@ def test_stop_ends_the_loop_promptly():
     time.sleep(0.05)
     started = time.monotonic()
     srv.stop()
-    thread.join(timeout=5)
+    thread.join(timeout=30)
     srv.close()
     assert not thread.is_alive() and time.monotonic() - started < 1.0
 

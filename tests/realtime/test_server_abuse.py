@@ -35,7 +35,9 @@ def server(model_dir):  # noqa: F811 -- the fixture imported above
     thread = srv.serve_in_thread()
     yield srv
     srv.stop()
-    thread.join(timeout=5)
+    # the server waits up to 5 s for a reconstructor build in flight, which a
+    # loaded machine stretches: 30 s still fails a server that never stops
+    thread.join(timeout=30)
     srv.close()
     assert not thread.is_alive()
 
