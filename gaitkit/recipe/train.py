@@ -680,7 +680,8 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         report["log_prob_per_frame"] = rounds[-1].log_prob_per_frame
     train_stats = _train_stats(corpus_dir, train)
     tuning_path = j("tuning.json")
-    tune_key = stages.key("tune", [list(SHRINKAGE_GRID)], [final_model] + params)
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID), "calibration_prior"],
+                          [final_model] + params)
     if stages.done("tune", tune_key, [tuning_path]):
         with open(tuning_path, encoding="utf-8") as f:
             tuning = json.load(f)
@@ -693,8 +694,9 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
             stages.mark("tune", tune_key, report["tune"], engine.describe())
     if tuning is not None:
         manifest = dataclasses.replace(manifest, extra={
-            **manifest.extra, "tuning": {k: tuning[k] for k in ("shrinkage", "input_deltas",
-                                                               "delay_frames", "error_deg")}})
+            **manifest.extra, "tuning": {k: tuning[k] for k in (
+                "shrinkage", "input_deltas", "delay_frames", "error_deg",
+                "calibration_prior_frames") if k in tuning}})
     manifest = dataclasses.replace(manifest, extra={
         **manifest.extra, "rounds": [r.to_dict() for r in rounds]})
     folder.write_manifest(manifest)
