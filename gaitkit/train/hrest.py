@@ -24,7 +24,7 @@ from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words
     update_flags_switch
 from gaitkit.train.forward_backward import (Composite, FBResult, GaussianScorer,
                                             forward_backward, forward_backward_batch)
-from gaitkit.train.mixture import rest_mixtures
+from gaitkit.train.hrest_mixture import rest_mixtures
 from gaitkit.train.stats import Accumulators
 from gaitkit.train.update import update_model_set
 

@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gaitkit.errors import ConvergenceError, GaitkitError, GaitkitWarning
-from gaitkit.train.driver import record_iteration
 from gaitkit.train.forward_backward import Composite, GaussianScorer, forward_backward
 from gaitkit.train.update import UpdateReport, update_gaussian, update_transitions, \
     updatable_models
@@ -524,95 +523,3 @@ def update_mixtures(model_set, acc, *, flags=frozenset("tmvw"), min_examples=3,
         update_gaussian(g, where, ref, occ, sx, sxx, flags=flags, var_floor=var_floor,
                         report=report, tool=tool, stacklevel=3)
     return report
-
-
-def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter=20,
-                  epsilon=1e-4, flags=frozenset("tmv"), weight_floor=None, say=None,
-                  tool="HRest"):
-    """HRest's Baum-Welch iterations on one model with mixture states (in place).
-
-    As HRest: each segment is one utterance of the model alone; a
-    component's occupancy counts wherever it is above HTK's MINEARG (no
-    pruning); transitions are renormalised per row; the weights (with
-    ``w``) are ``occ_m / sum occ_m``, defunct at MINMIX or below; then the
-    means and variances of the live components; ``-w`` floors the
-    weights of a state with several components.  The average log
-    probability per example and the stopping test are those of
-    :func:`gaitkit.train.hrest.hrest`.  After each update the weights of a
-    state with several components go through :func:`floor_mixes` (HRest's
-    FloorMixes, floor ``-w`` times MINMIX, 0 without it).
-
-    Parameters
-    ----------
-    model_set : ModelSet
-        Holding the model `name` (and its macros).
-    name : str
-    segments : list of ndarray, shape (T_k, n)
-    result : HRestResult
-        Filled in and returned.
-    var_floor, max_iter, epsilon, flags
-        As :func:`gaitkit.train.hrest.hrest`.
-    weight_floor : float, optional
-        HRest ``-w``, in units of MINMIX.
-    say : callable(str), optional
-        Trace lines.
-
-    Returns
-    -------
-    HRestResult
-    """
-    say = say or (lambda s: None)
-    old_p, it, converged = None, 0, False
-    while True:
-        it += 1
-        prepared = MixturePreparedSet(model_set)
-        acc = MixtureAccumulators.zeros(model_set)
-        total, used = 0.0, 0
-        for seg in segments:
-            res = accumulate_mixture_utterance(acc, prepared, seg, [name], beam=None,
-                                               min_log_fwd=None, min_log_occ=None)
-            if res.skipped:
-                say(f"Example {used + 1} skipped")
-                continue
-            total += res.log_prob
-            used += 1
-        if used == 0:
-            raise GaitkitError(f"{tool}: no usable training examples of {name!r}")
-        hmm = model_set[name]
-        report = UpdateReport()
-        st = acc.models[name]
-        if "t" in flags:
-            update_transitions([(hmm, st)], renormalise=True, report=report, tool=tool,
-                               stacklevel=3)
-        for k, state in enumerate(hmm.states):
-            mixes = state.streams[0].mixtures
-            if "w" in flags:
-                occ32 = np.float32(st.weight_occ[k])
-                if not occ32 > 0:
-                    raise GaitkitError(f"{tool}: {name}[{k + 2}]: zero weight occupation count")
-                x = (st.comp_occ[k].astype(np.float32) / occ32).astype(np.float32)
-                for mix, value in zip(mixes, x):
-                    mix.weight = float(value) if value > MINMIX else 0.0
-            for m, mix in enumerate(mixes):
-                if mix.weight > MINMIX and {"m", "v"} & flags:
-                    update_gaussian(mix.gaussian, f"{name}[{k + 2}] mix {m + 1}",
-                                    st.ref_mean[k][m], st.comp_occ[k][m], st.sum_x[k][m],
-                                    st.sum_xx[k][m], flags=flags, var_floor=var_floor,
-                                    report=report, tool=tool, stacklevel=3)
-            if len(mixes) > 1:
-                # HRest floors (and renormalises) every such state, -w or not
-                floored = floor_mixes([mx.weight for mx in mixes],
-                                      float(np.float32(MINMIX * (weight_floor or 0.0))),
-                                      tool=tool)
-                for mix, value in zip(mixes, floored):
-                    mix.weight = float(value)
-        result.regularised += report.regularised
-        new_p = float(np.float32(total / used))
-        converged = record_iteration(result, it, new_p, used, old_p, epsilon, say)
-        old_p = new_p
-        if converged or it >= max_iter:
-            break
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
