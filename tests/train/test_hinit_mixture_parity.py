@@ -191,3 +191,5 @@ def test_hrest_weight_floor_matches_htk(fixtures_dir, mix_root, tmp_path):
     want = iteration_log_probs((ref / "L.log").read_text())
     assert len(got) == len(want)
     np.testing.assert_allclose(got, want, rtol=2e-6, atol=0)
+    # HRest's float32 arithmetic on mixtures is followed (gaitkit.train.hrest_mixture)
+    assert (tmp_path / "L").read_bytes() == (ref / "L").read_bytes()

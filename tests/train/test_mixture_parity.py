@@ -134,3 +134,5 @@ def test_hrest_mixtures_match_htk(train_root, hhed_dir, tmp_path, ref, extra):
     assert len(got) == len(want)
     # float32 averages of ~3500 per example, HTK's summed in float32: 2e-6 relative
     np.testing.assert_allclose(got, want, rtol=2e-6, atol=0)
+    # HRest's float32 arithmetic on mixtures is followed (gaitkit.train.hrest_mixture)
+    assert (tmp_path / "L").read_bytes() == (hhed_dir / ref / "L").read_bytes()
