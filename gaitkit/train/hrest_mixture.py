@@ -333,7 +333,7 @@ def _weight_occupancy(layout, batch, occ):
     e = len(layout.n_mix)
     total = np.zeros(e, dtype=_F32)
     state_of = np.array([k for k, _ in layout.comps])
-    for s, (a, length) in enumerate(zip(batch.starts, batch.lengths)):
+    for a, length in zip(batch.starts, batch.lengths):
         block = occ[a:a + length]
         for g in range(len(layout.comps)):
             k = state_of[g]
