@@ -45,6 +45,7 @@ def rest_root(fixtures_dir, tmp_path_factory):
     for name in ("config", "labels", "lists", "param", "diag"):
         os.symlink(fixtures_dir / "train" / name, root / name)
     os.symlink(fixtures_dir / "hinit_mix" / "full", root / "full")
+    os.symlink(fixtures_dir / "hinit_mix" / "empty", root / "empty")
     os.symlink(fixtures_dir / "hinit_mix", root / "hinit_mix")
     os.symlink(fixtures_dir / "hhed", root / "hhed")
     os.symlink(fixtures_dir / "hrest_mix" / "train_shuf.scp", root / "train_shuf.scp")
@@ -58,6 +59,8 @@ CASES = [
     ("full2", ["-B"], "lists/train.scp", "full/hcompv/macros", "hinit_mix/full2/hinit/L"),
     ("w42000", ["-w", "42000"], "lists/train.scp", "hhed/diag/hrest_mu2/macros",
      "hhed/diag/hrest_mu2/L"),
+    ("empty_w1000", ["-w", "1000"], "lists/train.scp", "diag/hcompv/macros",
+     "empty/hinit_n/L"),
     ("u_t", ["-u", "t"], "lists/train.scp", "diag/hcompv/macros", "hinit_mix/diag2/hinit/L"),
     ("u_w", ["-u", "w"], "lists/train.scp", "diag/hcompv/macros", "hinit_mix/diag2/hinit/L"),
     ("u_mv", ["-u", "mv"], "lists/train.scp", "diag/hcompv/macros",
@@ -113,6 +116,22 @@ def test_htk_itself_moves_with_the_order_of_the_segments(fixtures_dir, rest_root
     n_b = len(iteration_log_probs((here / "shuf_diag2" / "L.log").read_text()))
     assert (n_a, n_b) == (20, 16)
 
+
+
+def test_a_floored_component_without_frames_keeps_its_gaussian(fixtures_dir, rest_root,
+                                                                 tmp_path):
+    """``-w 1000`` on a component of weight 0 far from the data: each update
+    gives it weight 0 (no occupancy), so it is not re-estimated, and the
+    floor then raises it to 0.01 (it is scored, and its GCONST recomputed)."""
+    _run(rest_root, tmp_path, ["-w", "1000"], "lists/train.scp", "diag/hcompv/macros",
+         "empty/hinit_n/L")
+    for folder in (tmp_path, fixtures_dir / "hrest_mix" / "empty_w1000"):
+        mixes = read_mmf([rest_root / "diag/hcompv/macros", folder / "L"])["L"] \
+            .states[1].streams[0].mixtures
+        assert len(mixes) == 3
+        assert mixes[2].weight == pytest.approx(0.01, rel=1e-6)
+        np.testing.assert_array_equal(mixes[2].gaussian.mean, np.full(63, 50.0))
+        np.testing.assert_array_equal(mixes[2].gaussian.variance, np.ones(63))
 
 # ------------------------------------------------------------ small worked examples
 
