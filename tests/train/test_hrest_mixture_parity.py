@@ -21,6 +21,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gaitkit.cli.hrest import run_hrest
 from gaitkit.errors import GaitkitError
@@ -181,3 +183,27 @@ def test_a_state_of_defunct_components_is_refused():
                         [Mixture(1.0, Gaussian.diagonal([2.0], [1.0]))])
     with pytest.raises(GaitkitError, match=r"state 2: every mixture component is defunct"):
         hrest(ms, "L", _segments(), max_iter=1)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), n_mix=st.integers(2, 3))
+def test_em_does_not_lower_the_likelihood(seed, n_mix):
+    """Random 2-state models on random 2-mode data (seed from hypothesis):
+    HRest's average log probability never falls by more than float32
+    rounding, and every state's weights stay a distribution."""
+    rng = np.random.default_rng(seed)
+    means = np.sort(rng.normal(0.0, 2.0, n_mix))
+    ms = _two_state_set([Mixture(1.0 / n_mix, Gaussian.diagonal([m], [1.0])) for m in means],
+                        [Mixture(0.5, Gaussian.diagonal([1.0], [1.0])),
+                         Mixture(0.5, Gaussian.diagonal([3.0], [1.0]))])
+    segments = [np.concatenate([rng.normal(rng.choice([-1.0, 1.0]), 0.3, (6, 1)),
+                                rng.normal(rng.choice([1.0, 3.0]), 0.3, (6, 1))])
+                .astype(np.float32).astype(np.float64) for _ in range(8)]
+    result = hrest(ms, "L", segments, max_iter=6, epsilon=0.0, var_floor=1e-3,
+                   flags=frozenset("tmvw"))
+    p = np.asarray(result.avg_log_probs)
+    assert np.all(np.diff(p) >= -1e-5 * np.abs(p[1:]) - 1e-4), p
+    for state in ms["L"].states:
+        weights = [m.weight for m in state.streams[0].mixtures]
+        assert sum(weights) == pytest.approx(1.0, abs=1e-6)
+        assert min(weights) >= 0.0
