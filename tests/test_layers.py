@@ -108,7 +108,7 @@ def test_import_walker(source, expected):
 #: with a comment (on its line or the line before) saying why
 OPTIONAL = ("matplotlib", "PIL", "numba", "dask", "distributed")
 #: gaitkit modules that exist only with an optional dependency
-OPTIONAL_GAITKIT = ("gaitkit.synth._kernels",)
+OPTIONAL_GAITKIT = ("gaitkit.synth._kernels", "gaitkit.decode._kernels")
 
 
 def _function_imports(path):
@@ -121,8 +121,9 @@ def _function_imports(path):
             continue
         for node in ast.walk(fn):
             if isinstance(node, ast.ImportFrom):
-                names = [node.module or ""] if node.module != "gaitkit.synth" else \
-                    [f"gaitkit.synth.{a.name}" for a in node.names]
+                names = [node.module or ""] if node.module not in (
+                    "gaitkit.synth", "gaitkit.decode") else \
+                    [f"{node.module}.{a.name}" for a in node.names]
             elif isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             else:

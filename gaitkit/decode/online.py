@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gaitkit.decode import network as netmod
+from gaitkit.decode._jit import kernels
 from gaitkit.decode.network import WITHIN, RecognitionNetwork
 from gaitkit.decode.viterbi import StateScorer
 from gaitkit.errors import GaitkitError
@@ -495,6 +496,9 @@ class OnlineDecoder:
         out = np.empty(log_b.shape[0], dtype=np.intp)
         if not out.size:
             return out
+        kern = kernels()
+        if kern is not None:
+            return self._viterbi_compiled(kern, log_b, out)
         delta = self._log_init + log_b[0]
         rows, cand = self._rows, self._cand
         for t in range(log_b.shape[0]):
@@ -510,6 +514,33 @@ class OnlineDecoder:
         resyncs = self.resyncs
         self.reset()
         self.resyncs = resyncs
+        return out
+
+    def _viterbi_compiled(self, kern, log_b, out):
+        """:meth:`viterbi_states`' recursion as one compiled loop
+        (:mod:`gaitkit.decode._jit`): the same decisions."""
+        bounded = self.durations is not None
+        pred = np.ascontiguousarray(self._pred, dtype=np.int64)
+        if bounded:
+            within, dmin_pred, dmax_pred = self._within, self._dmin_pred, self._dmax_pred
+        else:
+            within = np.zeros(pred.shape, dtype=bool)
+            dmin_pred = dmax_pred = np.zeros(pred.shape, dtype=np.int64)
+        bad, resyncs = kern.viterbi_run(
+            np.ascontiguousarray(self._log_init, dtype=np.float64),
+            np.ascontiguousarray(log_b, dtype=np.float64), pred,
+            np.ascontiguousarray(self._log_trans, dtype=np.float64), bounded,
+            np.ascontiguousarray(within, dtype=np.bool_),
+            np.ascontiguousarray(dmin_pred, dtype=np.int64),
+            np.ascontiguousarray(dmax_pred, dtype=np.int64),
+            self.resync is not None,
+            self._resync_margin if self.resync is not None else 0.0,
+            self._succ, self._succ_within, self._same_inst,
+            self._dmin_state.astype(np.int64), self._dmax_state.astype(np.int64), out)
+        if bad >= 0:
+            raise GaitkitError(f"frame {bad}: no state of the network can emit it "
+                               f"(all partial paths are impossible)")
+        self.resyncs = int(resyncs)
         return out
 
     def _advance(self, log_b):
