@@ -6,6 +6,7 @@ path only indexes and multiplies.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,29 @@ def _as_index(dims, n):
     return idx
 
 
+#: Gaussian -> (its inverse covariance array, a copy of it, the covariance):
+#: the covariance of a full Gaussian that :func:`marginal` and
+#: :func:`conditional` inverted last.  A reconstructor's set-up asks for
+#: each state's covariance several times (decoder marginal, mapping), and
+#: the recipe builds many reconstructors over one model set (evaluation
+#: conditions, shrinkage candidates); the entry dies with its Gaussian.
+_COVARIANCES = weakref.WeakKeyDictionary()
+
+
+def _covariance(gaussian: Gaussian) -> np.ndarray:
+    """``gaussian.covariance()`` of a full Gaussian (read-only), inverted
+    once while its inverse covariance stays the same array with the same
+    values (checked on every call: an edit in place is seen)."""
+    inv = gaussian.inv_covar
+    hit = _COVARIANCES.get(gaussian)
+    if hit is not None and hit[0] is inv and np.array_equal(hit[1], inv):
+        return hit[2]
+    cov = gaussian.covariance()
+    cov.flags.writeable = False
+    _COVARIANCES[gaussian] = (inv, inv.copy(), cov)
+    return cov
+
+
 def marginal(gaussian: Gaussian, dims) -> Gaussian:
     """The marginal Gaussian of the dimensions `dims`.
 
@@ -57,7 +81,7 @@ def marginal(gaussian: Gaussian, dims) -> Gaussian:
     mean = gaussian.mean[idx]
     if not gaussian.is_full:
         return Gaussian.diagonal(mean, gaussian.variance[idx])
-    cov = gaussian.covariance()[np.ix_(idx, idx)]
+    cov = _covariance(gaussian)[np.ix_(idx, idx)]
     return Gaussian.from_covariance(mean, cov)
 
 
@@ -113,7 +137,7 @@ def conditional(gaussian: Gaussian, x_dims, y_dims, shrinkage: float = 0.0) -> C
         return ConditionalGaussian(xi, yi, mu_x, mu_y,
                                    np.zeros((yi.size, xi.size)),
                                    np.diag(gaussian.variance[yi]))
-    cov = gaussian.covariance()
+    cov = _covariance(gaussian)
     s_xx = cov[np.ix_(xi, xi)]
     s_yx = cov[np.ix_(yi, xi)]
     s_yy = cov[np.ix_(yi, yi)]
