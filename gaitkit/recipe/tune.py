@@ -52,7 +52,62 @@ def _alignments(model_set, manifest, takes):
     return out
 
 
-def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
+def _state_frames(takes, alignments):
+    """Per take, ``{(model, HTK state number): frame indices}``."""
+    out = []
+    for x, al in zip(takes, alignments):
+        rows = {}
+        for t, key in enumerate(al):
+            rows.setdefault(key, []).append(t)
+        out.append({key: np.asarray(r, dtype=np.intp) for key, r in rows.items()})
+    return out
+
+
+class _StateSums:
+    """Every state's frame count, sum and scatter over all the takes, and
+    the accumulators of one take to subtract from them: a fold's Gaussians
+    without going through the other takes' frames again.
+
+    The sums are taken about each state's mean over all the takes (the
+    reference ``ref``), so that the subtraction ``scatter - n m m^T``
+    cancels no large terms.
+    """
+
+    def __init__(self, takes, frames):
+        self.takes, self.frames = takes, frames
+        keys = {key for rows in frames for key in rows}
+        self.ref, self.total = {}, {}
+        for key in keys:
+            parts = [x[rows[key]] for x, rows in zip(takes, frames) if key in rows]
+            n = sum(p.shape[0] for p in parts)
+            ref = sum(p.sum(axis=0) for p in parts) / n
+            self.ref[key] = ref
+            self.total[key] = self._sums(parts, ref)
+
+    @staticmethod
+    def _sums(parts, ref):
+        d = [p - ref for p in parts]
+        return (sum(p.shape[0] for p in d), sum(p.sum(axis=0) for p in d),
+                sum(p.T @ p for p in d))
+
+    def without(self, key, held_out):
+        """``(n, mean, covariance)`` of a state's frames outside take
+        `held_out` (the covariance as ``np.cov`` computes it, n - 1 in the
+        denominator), or ``(n, None, None)`` for fewer than 2 frames."""
+        n, s1, s2 = self.total.get(key, (0, None, None))
+        rows = self.frames[held_out].get(key)
+        if rows is not None and rows.size:
+            k, k1, k2 = self._sums([self.takes[held_out][rows]], self.ref[key])
+            n, s1, s2 = n - k, s1 - k1, s2 - k2
+        if n < 2:
+            return n, None, None
+        m = s1 / n
+        cov = (s2 - n * np.outer(m, m)) / (n - 1)
+        return n, self.ref[key] + m, 0.5 * (cov + cov.T)
+
+
+def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None,
+                   sums=None):
     """The models with every state's Gaussian re-estimated without one take.
 
     Parameters
@@ -67,6 +122,9 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
     min_frames : int, optional
         A state with fewer frames than this (default ``vec_size + 1``, a
         full covariance's minimum) keeps its trained Gaussian.
+    sums : _StateSums, optional
+        The accumulators of `takes` and `alignments` (made here when not
+        given; :func:`choose_shrinkage` makes them once for every fold).
 
     Returns
     -------
@@ -74,24 +132,18 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None):
     """
     vec = model_set.options.vec_size
     need = vec + 1 if min_frames is None else int(min_frames)
-    frames = {}
-    for k, (x, al) in enumerate(zip(takes, alignments)):
-        if k == held_out:
-            continue
-        for t, key in enumerate(al):
-            frames.setdefault(key, []).append(x[t])
+    if sums is None:
+        sums = _StateSums(takes, _state_frames(takes, alignments))
     hmms = {}
     for hmm in model_set:
         states = []
         for i, state in enumerate(hmm.states):
-            rows = frames.get((hmm.name, i + 2), [])
             g = state_gaussian(state)
-            if len(rows) >= need:
-                y = np.asarray(rows)
-                cov = np.cov(y, rowvar=False)
+            n, mean, cov = sums.without((hmm.name, i + 2), held_out)
+            if n >= max(need, 2):
                 # the trained variance floor's share keeps it positive definite
                 cov += np.diag(1e-3 * np.diag(g.covariance()))
-                g = Gaussian.from_covariance(y.mean(axis=0), cov)
+                g = Gaussian.from_covariance(mean, cov)
             states.append(State([Stream([Mixture(1.0, g)])]))
         hmms[hmm.name] = HMM(hmm.name, states, np.asarray(hmm.trans_mat))
     return ModelSet(model_set.options, hmms)
@@ -136,6 +188,7 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     takes = [read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
              for f in files]
     alignments = _alignments(model_set, manifest, takes)
+    sums = _StateSums(takes, _state_frames(takes, alignments))
     in_static = manifest.input_static
     candidates = [(s, False) for s in grid]
     if manifest.vec_size // n_static >= 2:
@@ -146,7 +199,7 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     for k, f in enumerate(files):
         if progress:
             progress(f.name)
-        fold = fold_model_set(model_set, takes, alignments, k)
+        fold = fold_model_set(model_set, takes, alignments, k, sums=sums)
         others = [(g.name, take_style(g.name, g.style), takes[i][:, :n_static])
                   for i, g in enumerate(files) if i != k]
         scorer = TakeScorer(manifest, others)
