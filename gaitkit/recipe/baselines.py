@@ -9,6 +9,7 @@ added delay).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
 from gaitkit.errors import GaitkitError
@@ -120,9 +121,11 @@ class GaussianMixtureRegression:
         k = self.n_components
         out = np.empty((z.shape[0], k))
         for j in range(k):
-            d = z - self.means[j]
-            sol = np.linalg.solve(self._chol[j], d.T)
-            out[:, j] = (np.log(self.weights[j]) - 0.5 * np.sum(sol * sol, axis=0)
+            # |L^-1 d|^2 as one (T, n) x (n, n) product with the inverse
+            # Cholesky factor: a GEMM, several times faster than a solve
+            # with T right-hand sides
+            sol = (z - self.means[j]) @ self._chol_inv[j].T
+            out[:, j] = (np.log(self.weights[j]) - 0.5 * np.einsum("tn,tn->t", sol, sol)
                          - np.sum(np.log(np.diag(self._chol[j])))
                          - 0.5 * z.shape[1] * np.log(2 * np.pi))
         return out
@@ -172,11 +175,14 @@ class GaussianMixtureRegression:
         self.weights = nk / nk.sum()
         self.means = (resp.T @ z) / nk[:, None]
         self.covs = []
+        eye = np.eye(z.shape[1])
         for j in range(resp.shape[1]):
-            d = z - self.means[j]
-            c = (resp[:, j, None] * d).T @ d / nk[j]
-            self.covs.append(c + self.reg * np.eye(z.shape[1]))
+            # sum_t r_tj d_t d_t^T as X^T X with X = sqrt(r) d: numpy's
+            # matmul then runs the symmetric rank-k update (half the work)
+            x = np.sqrt(resp[:, j, None]) * (z - self.means[j])
+            self.covs.append((x.T @ x) / nk[j] + self.reg * eye)
         self._chol = [np.linalg.cholesky(c) for c in self.covs]
+        self._chol_inv = [solve_triangular(c, eye, lower=True) for c in self._chol]
 
     def predict(self, x) -> np.ndarray:
         """``E[y | x]`` for inputs of shape (T, nx)."""
@@ -186,7 +192,7 @@ class GaussianMixtureRegression:
         preds = []
         for j in range(self.n_components):
             d = zx - self.means[j, :nx]
-            sol = np.linalg.solve(self._sxx_chol[j], d.T)
+            sol = solve_triangular(self._sxx_chol[j], d.T, lower=True)
             log_w[:, j] = (np.log(self.weights[j]) - 0.5 * np.sum(sol * sol, 0)
                            - np.sum(np.log(np.diag(self._sxx_chol[j]))))
             preds.append(self.means[j, nx:] + d @ self._regs[j].T)
