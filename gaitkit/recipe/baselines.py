@@ -53,9 +53,9 @@ class RidgeRegression:
         self.alpha = None
 
     @staticmethod
-    def _solve(x, y, alpha):
-        n = x.shape[1]
-        return np.linalg.solve(x.T @ x + alpha * np.eye(n), x.T @ y)
+    def _solve(gram, cross, alpha):
+        n = gram.shape[0]
+        return np.linalg.solve(gram + alpha * np.eye(n), cross)
 
     def fit(self, xs, ys):
         """Fit on a list of takes.
@@ -73,20 +73,23 @@ class RidgeRegression:
         self.y_mean = y_all.mean(0)
         zs = [(a - self.x_mean) / self.x_std for a in xs]
         cs = [b - self.y_mean for b in ys]
+        # the normal equations of every take, summed: a fold's are the sum
+        # minus the held-out take's (no refit over the other takes' frames)
+        grams = [z.T @ z for z in zs]
+        crosses = [z.T @ c for z, c in zip(zs, cs)]
+        gram, cross = sum(grams), sum(crosses)
         if len(xs) >= 2:
             errors = []
             for alpha in self.alphas:
                 err = 0.0
                 for k in range(len(zs)):
-                    xtr = np.concatenate(zs[:k] + zs[k + 1:])
-                    ytr = np.concatenate(cs[:k] + cs[k + 1:])
-                    w = self._solve(xtr, ytr, alpha)
+                    w = self._solve(gram - grams[k], cross - crosses[k], alpha)
                     err += float(np.sum((zs[k] @ w - cs[k]) ** 2))
                 errors.append(err)
             self.alpha = self.alphas[int(np.argmin(errors))]
         else:
             self.alpha = self.alphas[len(self.alphas) // 2]
-        self.coef = self._solve(np.concatenate(zs), np.concatenate(cs), self.alpha)
+        self.coef = self._solve(gram, cross, self.alpha)
         return self
 
     def predict(self, x) -> np.ndarray:

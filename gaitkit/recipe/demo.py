@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError
@@ -31,6 +32,7 @@ from gaitkit.recipe.config import (
 from gaitkit.recipe.evaluate import (
     QUICK_CONDITIONS,
     evaluate,
+    fit_baselines,
     format_table,
     write_results,
 )
@@ -90,32 +92,43 @@ def run_demo(out_dir, config=None, *, plots=True, views=1, progress=None) -> dic
             f.write(key)
     timings["prepare"] = time.perf_counter() - t0
     step("prepare")
-    # 2. train
-    t0 = time.perf_counter()
-    train_report = train_models(corpus, models, config)
-    timings["train"] = time.perf_counter() - t0
-    step("train")
-    # 3. reconstruct every test take
-    t0 = time.perf_counter()
-    manifest = Manifest.of_corpus(corpus)
-    test = manifest.takes_of("test")
-    if not test:
-        raise GaitkitError("the demo corpus has no test takes")
-    options = reconstructor_options(config)
-    rec_dir = os.path.join(out_dir, "reconstructed")
-    rec_stats = []
-    for f in test:
-        src = os.path.join(corpus, "bvh", f.name + ".bvh")
-        rec_stats.append(reconstruct_file(models, src, os.path.join(rec_dir, f.name + ".bvh"),
-                                          stats_path=os.path.join(rec_dir, f.name + ".json"),
-                                          **options))
-    timings["reconstruct"] = time.perf_counter() - t0
-    step("reconstruct")
-    # 4. evaluate
-    t0 = time.perf_counter()
     e = config["evaluate"]
-    result = evaluate(corpus, models, conditions=QUICK_CONDITIONS, baselines=e["baselines"], context=e["context"],
-                      gmr_components=e["gmr_components"], base_options=options)
+    # the baselines need the corpus only: fitted in a second thread while
+    # the models train (their BLAS products release the GIL, so on two
+    # cores they take little of the wall time)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gaitkit-baselines")
+    try:
+        fitting = (pool.submit(fit_baselines, corpus, context=e["context"],
+                               gmr_components=e["gmr_components"]) if e["baselines"] else None)
+        # 2. train
+        t0 = time.perf_counter()
+        train_report = train_models(corpus, models, config)
+        timings["train"] = time.perf_counter() - t0
+        step("train")
+        # 3. reconstruct every test take
+        t0 = time.perf_counter()
+        manifest = Manifest.of_corpus(corpus)
+        test = manifest.takes_of("test")
+        if not test:
+            raise GaitkitError("the demo corpus has no test takes")
+        options = reconstructor_options(config)
+        rec_dir = os.path.join(out_dir, "reconstructed")
+        rec_stats = []
+        for f in test:
+            src = os.path.join(corpus, "bvh", f.name + ".bvh")
+            rec_stats.append(reconstruct_file(models, src, os.path.join(rec_dir, f.name + ".bvh"),
+                                              stats_path=os.path.join(rec_dir, f.name + ".json"),
+                                              **options))
+        timings["reconstruct"] = time.perf_counter() - t0
+        step("reconstruct")
+        # 4. evaluate
+        t0 = time.perf_counter()
+        result = evaluate(corpus, models, conditions=QUICK_CONDITIONS, baselines=e["baselines"],
+                          context=e["context"], gmr_components=e["gmr_components"],
+                          base_options=options,
+                          fitted_baselines=fitting.result() if fitting else None)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     write_results(result, os.path.join(out_dir, "results.json"),
                   os.path.join(out_dir, "results.txt"))
     timings["evaluate"] = time.perf_counter() - t0

@@ -45,7 +45,8 @@ from gaitkit.recipe.metrics import geodesic_angle, jerk_ratio, position_error
 from gaitkit.realtime.reconstructor import Reconstructor
 
 __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "PAPER", "TakeScorer", "reconstructor_row",
-           "regression_row", "evaluate", "format_table", "take_style", "load_takes"]
+           "regression_row", "evaluate", "fit_baselines", "format_table", "take_style",
+           "load_takes"]
 
 #: The paper's set-up: the exact regression, the decoder on the mapping's
 #: input deciding the best partial path, no step-duration bounds.
@@ -206,8 +207,41 @@ def _summarise(name, per_take, styles_true, styles_pred, timing=None):
     return row
 
 
+def fit_baselines(corpus_dir, *, context=4, gmr_components=8, progress=None) -> list:
+    """The frame-wise baselines of :func:`evaluate`, fitted on the ``train``
+    takes of a corpus: ``[(row name, model, frames of context)]``.
+
+    They need the corpus only (not the models), so a caller may fit them
+    while it trains (``gaitkit demo`` does, in a second thread: the fits
+    are BLAS products, which release the GIL).
+    """
+    corpus_dir = os.fspath(corpus_dir)
+    corpus = Manifest.of_corpus(corpus_dir)
+    train = load_takes(corpus_dir, corpus, "train")
+    if not train:
+        raise UsageError(f"{corpus_dir}: the corpus has no training takes (the style "
+                         f"classifier and the baselines are trained on them)")
+    in_static = np.asarray(corpus.input_static, dtype=np.intp)
+    out_static = np.asarray(corpus.output_static, dtype=np.intp)
+    xs = [s[:, in_static] for _, _, s in train]
+    ys = [s[:, out_static] for _, _, s in train]
+    out = []
+    for label, model_cls, kwargs in (("ridge", RidgeRegression, {}),
+                                     ("GMR", GaussianMixtureRegression,
+                                      {"n_components": gmr_components})):
+        for ctx in (0, context):
+            name = f"{label} baseline, " + ("current frame" if ctx == 0
+                                            else f"{ctx + 1} frames stacked")
+            if progress:
+                progress(name)
+            out.append((name, model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys),
+                        ctx))
+    return out
+
+
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
-             context=4, gmr_components=8, base_options=None, progress=None) -> dict:
+             context=4, gmr_components=8, base_options=None, progress=None,
+             fitted_baselines=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -230,6 +264,9 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
         Options common to every reconstructor row (e.g. the recipe's).
     progress : callable, optional
         ``progress(name)`` before each row.
+    fitted_baselines : list, optional
+        What :func:`fit_baselines` returned for this corpus (then
+        `context` and `gmr_components` are its); fitted here when not given.
 
     Returns
     -------
@@ -269,20 +306,13 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
                             **dict(base, **opts))
         rows.append(reconstructor_row(name, rec, test, scorer))
     if baselines:
-        xs = [s[:, in_static] for _, _, s in train]
-        ys = [s[:, out_static] for _, _, s in train]
-        for label, model_cls, kwargs in (("ridge", RidgeRegression, {}),
-                                         ("GMR", GaussianMixtureRegression,
-                                          {"n_components": gmr_components})):
-            for ctx in (0, context):
-                name = f"{label} baseline, " + ("current frame" if ctx == 0
-                                                else f"{ctx + 1} frames stacked")
-                if progress:
-                    progress(name)
-                model = model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys)
-                rows.append(regression_row(
-                    name, lambda x, m=model, c=ctx: m.predict(stack_context(x, c)),
-                    test, scorer, in_static))
+        if fitted_baselines is None:
+            fitted_baselines = fit_baselines(corpus_dir, context=context,
+                                             gmr_components=gmr_components, progress=progress)
+        for name, model, ctx in fitted_baselines:
+            rows.append(regression_row(
+                name, lambda x, m=model, c=ctx: m.predict(stack_context(x, c)),
+                test, scorer, in_static))
     real_acc = float(np.mean([scorer.classify(s[:, out_static]) == st for _, st, s in test]))
     return {"rows": rows, "chance": 1.0 / len(scorer.styles), "styles": scorer.styles,
             "real_legs_style_acc": real_acc, "test_takes": [n for n, _, _ in test],
