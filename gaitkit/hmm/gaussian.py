@@ -39,27 +39,68 @@ def _as_index(dims, n):
     return idx
 
 
-#: Gaussian -> (its inverse covariance array, a copy of it, the covariance):
-#: the covariance of a full Gaussian that :func:`marginal` and
-#: :func:`conditional` inverted last.  A reconstructor's set-up asks for
-#: each state's covariance several times (decoder marginal, mapping), and
-#: the recipe builds many reconstructors over one model set (evaluation
-#: conditions, shrinkage candidates); the entry dies with its Gaussian.
-_COVARIANCES = weakref.WeakKeyDictionary()
+#: Gaussian -> (its inverse covariance and mean arrays, copies of them, a
+#: dict of values computed from them): what the set-up of a bank or a
+#: mapping derives from a full Gaussian (covariance, Cholesky factor of the
+#: precision, marginals).  A reconstructor's set-up asks for each state's
+#: covariance several times (decoder marginal, mapping), and the recipe
+#: builds many reconstructors over one model set (evaluation conditions,
+#: shrinkage candidates); an entry dies with its Gaussian.
+_DERIVED = weakref.WeakKeyDictionary()
+
+
+def _derived(gaussian: Gaussian) -> dict:
+    """The remembered values of a full Gaussian: an empty dict again once its
+    mean or inverse covariance changed (replaced, or edited in place: the
+    values are compared on every call)."""
+    inv, mean = gaussian.inv_covar, gaussian.mean
+    hit = _DERIVED.get(gaussian)
+    if (hit is not None and hit[0] is inv and hit[1] is mean and np.array_equal(hit[2], inv)
+            and np.array_equal(hit[3], mean)):
+        return hit[4]
+    values = {}
+    _DERIVED[gaussian] = (inv, mean, inv.copy(), mean.copy(), values)
+    return values
 
 
 def _covariance(gaussian: Gaussian) -> np.ndarray:
     """``gaussian.covariance()`` of a full Gaussian (read-only), inverted
-    once while its inverse covariance stays the same array with the same
-    values (checked on every call: an edit in place is seen)."""
-    inv = gaussian.inv_covar
-    hit = _COVARIANCES.get(gaussian)
-    if hit is not None and hit[0] is inv and np.array_equal(hit[1], inv):
-        return hit[2]
-    cov = gaussian.covariance()
-    cov.flags.writeable = False
-    _COVARIANCES[gaussian] = (inv, inv.copy(), cov)
+    once while the Gaussian stays the same (:func:`_derived`)."""
+    values = _derived(gaussian)
+    cov = values.get("cov")
+    if cov is None:
+        cov = gaussian.covariance()
+        cov.flags.writeable = False
+        values["cov"] = cov
     return cov
+
+
+def _chol_prec(gaussian: Gaussian) -> np.ndarray:
+    """The Cholesky factor of a full Gaussian's precision (read-only;
+    numpy's ``LinAlgError`` when it is not positive definite)."""
+    values = _derived(gaussian)
+    chol = values.get("chol")
+    if chol is None:
+        chol = np.linalg.cholesky(gaussian.inv_covar)
+        chol.flags.writeable = False
+        values["chol"] = chol
+    return chol
+
+
+def _bank_marginal(gaussian: Gaussian, idx) -> tuple:
+    """``(mean, gconst, Cholesky factor of the precision)`` of the marginal
+    of a full Gaussian over the dimensions `idx` (read-only, remembered)."""
+    values = _derived(gaussian)
+    key = ("marginal", idx.tobytes())
+    parts = values.get(key)
+    if parts is None:
+        m = marginal(gaussian, idx)
+        # a marginal's precision (the inverse of a sub-block of a
+        # positive definite covariance) is positive definite too
+        chol = np.linalg.cholesky(m.inv_covar)
+        m.mean.flags.writeable = chol.flags.writeable = False
+        parts = values[key] = (m.mean, m.compute_gconst(), chol)
+    return parts
 
 
 def marginal(gaussian: Gaussian, dims) -> Gaussian:
@@ -172,7 +213,7 @@ def _check_parameters(gaussians, labels=None):
                 raise GaitkitError(f"{name}: the inverse covariance has a value that is "
                                    f"not finite")
             try:
-                chol_prec.append(np.linalg.cholesky(g.inv_covar))
+                chol_prec.append(_chol_prec(g))
             except np.linalg.LinAlgError:
                 raise IndefiniteCovarianceError(f"{name}: the inverse covariance is not "
                                                 f"positive definite") from None
@@ -224,22 +265,25 @@ class GaussianBank:
         if any(g.dim != n for g in gaussians):
             raise GaitkitError("Gaussians of different dimensions in one bank")
         chol_prec = _check_parameters(gaussians, labels)
-        if dims is not None:
-            gaussians = [marginal(g, dims) for g in gaussians]
-            use_file_gconst = False
         self.dims = None if dims is None else _as_index(dims, n)
         self.size = len(gaussians)
-        self.dim = gaussians[0].dim
-        self.means = np.stack([g.mean for g in gaussians])              # (S, n)
-        if use_file_gconst:
-            self.gconsts = np.array([g.log_norm() for g in gaussians])
+        if dims is not None and self.full:
+            parts = [_bank_marginal(g, self.dims) for g in gaussians]
+            self.dim = self.dims.size
+            self.means = np.stack([p[0] for p in parts])                 # (S, n)
+            self.gconsts = np.array([p[1] for p in parts])
+            chol_prec = [p[2] for p in parts]
         else:
-            self.gconsts = np.array([g.compute_gconst() for g in gaussians])
-        if self.full:
             if dims is not None:
-                # a marginal's precision (the inverse of a sub-block of a
-                # positive definite covariance) is positive definite too
-                chol_prec = [np.linalg.cholesky(g.inv_covar) for g in gaussians]
+                gaussians = [marginal(g, dims) for g in gaussians]
+                use_file_gconst = False
+            self.dim = gaussians[0].dim
+            self.means = np.stack([g.mean for g in gaussians])          # (S, n)
+            if use_file_gconst:
+                self.gconsts = np.array([g.log_norm() for g in gaussians])
+            else:
+                self.gconsts = np.array([g.compute_gconst() for g in gaussians])
+        if self.full:
             self.chol_prec = np.stack(chol_prec)
             self.inv_var = None
         else:

@@ -76,7 +76,7 @@ class _StateSums:
     def __init__(self, takes, frames):
         self.takes, self.frames = takes, frames
         keys = {key for rows in frames for key in rows}
-        self.ref, self.total = {}, {}
+        self.ref, self.total, self._trained = {}, {}, {}
         for key in keys:
             parts = [x[rows[key]] for x, rows in zip(takes, frames) if key in rows]
             n = sum(p.shape[0] for p in parts)
@@ -89,6 +89,14 @@ class _StateSums:
         d = [p - ref for p in parts]
         return (sum(p.shape[0] for p in d), sum(p.sum(axis=0) for p in d),
                 sum(p.T @ p for p in d))
+
+    def trained_variance(self, key, gaussian):
+        """The variances of a state's trained Gaussian (inverted once for
+        every fold)."""
+        var = self._trained.get(key)
+        if var is None:
+            var = self._trained[key] = np.diag(gaussian.covariance()).copy()
+        return var
 
     def without(self, key, held_out):
         """``(n, mean, covariance)`` of a state's frames outside take
@@ -142,7 +150,7 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None,
             n, mean, cov = sums.without((hmm.name, i + 2), held_out)
             if n >= max(need, 2):
                 # the trained variance floor's share keeps it positive definite
-                cov += np.diag(1e-3 * np.diag(g.covariance()))
+                cov += np.diag(1e-3 * sums.trained_variance((hmm.name, i + 2), g))
                 g = Gaussian.from_covariance(mean, cov)
             states.append(State([Stream([Mixture(1.0, g)])]))
         hmms[hmm.name] = HMM(hmm.name, states, np.asarray(hmm.trans_mat))

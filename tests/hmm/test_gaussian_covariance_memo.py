@@ -35,3 +35,18 @@ def test_an_edited_or_replaced_inverse_covariance_is_inverted_again():
     assert not np.allclose(edited, before)
     g.inv_covar = _full(2).inv_covar                       # replaced
     np.testing.assert_allclose(G._covariance(g), _full(2).covariance(), rtol=0, atol=1e-14)
+
+
+def test_a_bank_of_marginals_is_the_same_remembered_or_not():
+    gs = [_full(3), _full(4)]
+    dims = [1, 3, 4]
+    first = G.GaussianBank(gs, dims=dims)
+    again = G.GaussianBank(gs, dims=dims)                  # from the remembered values
+    x = np.random.default_rng(5).normal(size=(7, 6))
+    np.testing.assert_array_equal(first.log_likelihoods(x), again.log_likelihoods(x))
+    want = np.stack([G.marginal(g, dims).log_likelihood(x[:, dims]) for g in gs], axis=1)
+    np.testing.assert_allclose(again.log_likelihoods(x), want, rtol=1e-12)
+    gs[0].mean[3] += 0.5                                   # a mean edited in place
+    edited = G.GaussianBank(gs, dims=dims)
+    want = np.stack([G.marginal(g, dims).log_likelihood(x[:, dims]) for g in gs], axis=1)
+    np.testing.assert_allclose(edited.log_likelihoods(x), want, rtol=1e-12)
