@@ -155,6 +155,11 @@ class _Items:
     j: np.ndarray
 
 
+def _distinct(idx) -> bool:
+    """No value of the non-negative integers `idx` occurs twice."""
+    return idx.size == 0 or int(np.bincount(idx).max()) == 1
+
+
 class Composite:
     """The emitting states of a sequence of models, joined entry to exit.
 
@@ -282,8 +287,9 @@ class Composite:
         if np.all(sel_self | sel_next):
             self_lp = np.full(s_total, _NEG_INF)
             next_lp = np.full(s_total, _NEG_INF)
-            if (np.unique(self.arc_src[sel_self]).size == int(sel_self.sum())
-                    and np.unique(self.arc_src[sel_next]).size == int(sel_next.sum())):
+            # one self loop and one next arc per state at most (bincount, not
+            # np.unique: that imports numpy.ma, ~10 ms of every tool's start)
+            if _distinct(self.arc_src[sel_self]) and _distinct(self.arc_src[sel_next]):
                 self_lp[self.arc_src[sel_self]] = self.arc_logp[sel_self]
                 next_lp[self.arc_src[sel_next]] = self.arc_logp[sel_next]
                 self.chain = (self_lp, next_lp)
