@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from gaitkit.corpus.manifest import Manifest
 from gaitkit.errors import GaitkitError
 from gaitkit.fileio import atomic_write, read_text_or_none
+from gaitkit.realtime.reconstructor import Reconstructor
 from gaitkit.recipe.config import (
     config_digest,
     corpus_windows_setting,
@@ -114,11 +115,14 @@ def run_demo(out_dir, config=None, *, plots=True, views=1, progress=None) -> dic
         options = reconstructor_options(config)
         rec_dir = os.path.join(out_dir, "reconstructed")
         rec_stats = []
+        # one reconstructor for every take: its set-up (the models read,
+        # marginals, regressions, MLPG systems) is the same for all of them
+        rec = Reconstructor.from_model_dir(models, **options)
         for f in test:
             src = os.path.join(corpus, "bvh", f.name + ".bvh")
             rec_stats.append(reconstruct_file(models, src, os.path.join(rec_dir, f.name + ".bvh"),
                                               stats_path=os.path.join(rec_dir, f.name + ".json"),
-                                              **options))
+                                              reconstructor=rec))
         timings["reconstruct"] = time.perf_counter() - t0
         step("reconstruct")
         # 4. evaluate

@@ -156,7 +156,7 @@ def replay_timing(rec: Reconstructor, whole: ReplayResult, streamed: ReplayResul
 
 
 def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
-                     labels_path=None, **options) -> dict:
+                     labels_path=None, reconstructor=None, **options) -> dict:
     """``gaitkit reconstruct``: BVH in, full-body BVH out.
 
     Parameters
@@ -168,6 +168,9 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
         Write the timing (see :func:`replay_timing`) and options as JSON.
     labels_path : str or os.PathLike, optional
         Write the decoded steps as an HTK label file.
+    reconstructor : Reconstructor, optional
+        One already built from `model_dir` (then `options` must be empty):
+        a caller that reconstructs many takes builds it once.
     **options
         :class:`~gaitkit.realtime.reconstructor.Reconstructor` options.
 
@@ -177,7 +180,10 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
         Timing statistics (``timing``, see :func:`replay_timing`) and the
         options used.
     """
-    rec = Reconstructor.from_model_dir(model_dir, **options)
+    if reconstructor is not None and options:
+        raise UsageError("reconstruct_file takes a reconstructor or options, not both")
+    rec = reconstructor if reconstructor is not None else \
+        Reconstructor.from_model_dir(model_dir, **options)
     motion = read_bvh(input_bvh)
     out, result = reconstruct_motion(rec, motion)
     write_bvh(output_bvh, out)
