@@ -82,6 +82,10 @@ class GaussianScorer:
 
     #: Frames per product in the full-covariance case.
     BLOCK_ROWS = 256
+    #: Column blocks of the triangular factors (full covariance): 4 is
+    #: the fastest at 63-162 dimensions (fewer do more multiplications,
+    #: more make smaller products).
+    COL_BLOCKS = 4
 
     def __init__(self, gaussians, names=None):
         gaussians = list(gaussians)
@@ -111,9 +115,19 @@ class GaussianScorer:
         self.gconsts = np.array([g.log_norm() for g in gaussians])
         if self.full:
             chol = np.stack(chols)                                   # (G, n, n)
-            self._chol_cat = np.ascontiguousarray(
-                chol.transpose(1, 0, 2).reshape(self.dim, self.size * self.dim))
-            self._mean_chol = np.einsum("gi,gij->gj", self.means, chol)   # (G, n)
+            mean_chol = np.einsum("gi,gij->gj", self.means, chol)    # (G, n)
+            # L is lower triangular: the columns c0..c1 of x L need only
+            # the frames' dimensions c0.. .  In COL_BLOCKS column blocks,
+            # each one product with the blocks of all G factors side by
+            # side, (T, n - c0) @ (n - c0, G (c1 - c0)): 5/8 of the
+            # multiplications of the whole (T, n) @ (n, G n) product
+            n, g = self.dim, self.size
+            edges = np.linspace(0, n, min(self.COL_BLOCKS, n) + 1).astype(int)
+            self._col_blocks = [
+                (c0, c1, np.ascontiguousarray(chol[:, c0:, c0:c1].transpose(1, 0, 2)
+                                              .reshape(n - c0, g * (c1 - c0))),
+                 np.ascontiguousarray(mean_chol[:, c0:c1]))
+                for c0, c1 in zip(edges[:-1], edges[1:]) if c1 > c0]
         else:
             inv_var = 1.0 / np.stack([g.variance for g in gaussians])
             self._inv_var_t = np.ascontiguousarray(inv_var.T)
@@ -138,11 +152,14 @@ class GaussianScorer:
             maha = (x * x) @ self._inv_var_t - 2.0 * (x @ self._mu_w_t)
             return -0.5 * (maha + self._const)
         # in blocks of frames: the (frames, G, n) product stays in cache
-        maha = np.empty((x.shape[0], self.size))
+        maha = np.zeros((x.shape[0], self.size))
         for a in range(0, x.shape[0], self.BLOCK_ROWS):
-            z = (x[a:a + self.BLOCK_ROWS] @ self._chol_cat).reshape(-1, self.size, self.dim)
-            z -= self._mean_chol
-            maha[a:a + self.BLOCK_ROWS] = np.einsum("tgi,tgi->tg", z, z)
+            rows = x[a:a + self.BLOCK_ROWS]
+            out = maha[a:a + self.BLOCK_ROWS]
+            for c0, c1, chol_block, mean_block in self._col_blocks:
+                z = (rows[:, c0:] @ chol_block).reshape(-1, self.size, c1 - c0)
+                z -= mean_block
+                out += np.einsum("tgi,tgi->tg", z, z)
         return -0.5 * (maha + self.gconsts)
 
 
