@@ -31,8 +31,14 @@ exact scoring and with HTK's float32 full-covariance scoring emulated
 each process are printed next to the wall time: on a loaded machine they
 are the steadier measure.
 
+``--bytecode`` (with ``--tools``) makes the gaitkit processes load
+gaitkit's modules from bytecode compiled first into the temporary folder,
+as an installed package's are; without it, when ``PYTHONDONTWRITEBYTECODE``
+is set (as in a checkout run that way), every process compiles them from
+source first, and says so.
+
 Usage: ``python tools/bench_herest.py [--repeat 5] [--diag] [--tools
-[--proc-repeat 3] [--parity]]``.  Exits 0 with a message when the corpus is absent.
+[--proc-repeat 3] [--parity] [--bytecode]]``.  Exits 0 with a message when the corpus is absent.
 """
 from __future__ import annotations
 
@@ -176,13 +182,13 @@ def write_htk_corpus(root, takes, dim, full, samp_period, repeat_list=10):
         f.write("<EndHMM>\n")
 
 
-def _run(argv, cwd):
+def _run(argv, cwd, env=None):
     """(wall seconds, CPU seconds, output) of one whole process."""
     import resource
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     proc = subprocess.run(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True)
+                          text=True, env=env)
     seconds = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -229,13 +235,31 @@ def full_parity(root, takes, htk_bin):
               f"({where}; {time.perf_counter() - t0:.0f} s)")
 
 
-def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, parity=False):
+def _bytecode_env(root):
+    """The environment of gaitkit processes that load gaitkit's modules from
+    bytecode, as an installed package does (pip compiles it): a cache
+    under `root`, filled here once, whatever PYTHONDONTWRITEBYTECODE says."""
+    env = dict(os.environ, PYTHONPYCACHEPREFIX=os.path.join(root, "pycache"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", os.path.join(ROOT, "gaitkit")],
+                   env=env, check=True, stdout=subprocess.DEVNULL)
+    return env
+
+
+def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, parity=False,
+               bytecode=False):
     """Whole-process seconds of hinit/hrest/herest, gaitkit and (optionally) HTK."""
     import re
     root = tempfile.mkdtemp(prefix="bench_herest_", dir=workdir)
     try:
         write_htk_corpus(root, takes, dim, full, samp_period)
         gk = [sys.executable, "-m", "gaitkit.cli.main"]
+        gk_env = _bytecode_env(root) if bytecode else None
+        if bytecode:
+            print("gaitkit's modules load from bytecode (--bytecode: as an installed package)")
+        elif os.environ.get("PYTHONDONTWRITEBYTECODE") or sys.flags.dont_write_bytecode:
+            print("PYTHONDONTWRITEBYTECODE is set: every gaitkit process compiles gaitkit's "
+                  "modules from source (--bytecode times them loaded from bytecode)")
         os.makedirs(os.path.join(root, "hcompv"))
         _run(gk + ["hcompv", "-C", "train.cfg", "-f", "0.01", "-m", "-S", "train.scp",
                    "-M", "hcompv", "proto"], root)
@@ -280,7 +304,8 @@ def time_tools(takes, dim, full, samp_period, repeat, htk_bin, workdir=None, par
         for tool in ("hinit", "hrest", "herest"):
             for _ in range(repeat):
                 for who in tools:
-                    sec, cpu, out = _run(tools[who][tool] + argvs[tool](who), root)
+                    sec, cpu, out = _run(tools[who][tool] + argvs[tool](who), root,
+                                         gk_env if who == "gaitkit" else None)
                     results.setdefault((who, tool), []).append(sec)
                     results.setdefault((who, tool, "cpu"), []).append(cpu)
                     if tool == "hrest":
@@ -343,6 +368,10 @@ def main(argv=None):
                     help="runs of each whole process (--tools)")
     ap.add_argument("--workdir", metavar="DIR",
                     help="keep the --tools files in a new folder under DIR")
+    ap.add_argument("--bytecode", action="store_true",
+                    help="with --tools: gaitkit processes load gaitkit's modules from a "
+                         "bytecode cache (made first), as an installed package does, even "
+                         "when PYTHONDONTWRITEBYTECODE is set")
     ap.add_argument("--parity", action="store_true",
                     help="with --tools and HTK_BIN: HERest's means against HTK's, with "
                          "gaitkit's and with HTK's float32 full-covariance scoring")
@@ -360,7 +389,7 @@ def main(argv=None):
         with open(MANIFEST) as f:
             samp_period = int(json.load(f)["samp_period"])
         time_tools(takes, dim, not args.diag, samp_period, args.proc_repeat,
-                   os.environ.get("HTK_BIN"), args.workdir, args.parity)
+                   os.environ.get("HTK_BIN"), args.workdir, args.parity, args.bytecode)
         return 0
     ms, var_floor = initial_models(takes, dim, not args.diag, args.hinit)
     acc = one_iteration(ms, takes, var_floor)          # warm-up
