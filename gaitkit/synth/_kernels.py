@@ -149,7 +149,8 @@ def lag_push(t, p_new, b_new, hist_p, hist_b, left, right, coef, band, rhs, anch
     # hist_p, hist_b (H, nw, d): recent frames (ring by frame % H).
     # band (S, n1, n1, d), rhs (S, n1, d), n1 = span + 1: between
     #   pushes indices 0..span-1 hold the Schur complement of the
-    #   frames t-span+1..t (everything older eliminated).
+    #   frames t-span+1..t (everything older eliminated); only its lower
+    #   triangle (row >= column) is kept, the only one lag_output reads.
     # anchors (S,): first frame of each filter (rows reaching before it
     #   are dropped); init_slot restarts that filter at anchor t.
     # pend_c (S, R, d), pend_k (S, R, span, d): the finalised frames f
@@ -209,7 +210,8 @@ def lag_push(t, p_new, b_new, hist_p, hist_b, left, right, coef, band, rhs, anch
                     continue
                 for k in range(d):
                     r[base + jj, k] += cj * bw[k]
-                for kk in range(J):
+                # the lower triangle only: nothing reads the upper one
+                for kk in range(jj + 1):
                     c = cj * coef[w, kk]
                     if c != 0.0:
                         for k in range(d):
@@ -223,12 +225,12 @@ def lag_push(t, p_new, b_new, hist_p, hist_b, left, right, coef, band, rhs, anch
         for k in range(d):
             inv = 1.0 / m[0, 0, k]
             for j in range(n1):
-                row0[j, k] = m[0, j, k] * inv
+                row0[j, k] = m[j, 0, k] * inv          # column 0 (the lower triangle)
             alpha[k] = r[0, k] * inv
         for i in range(span):
             for k in range(d):
                 r[i, k] = r[i + 1, k] - m[i + 1, 0, k] * alpha[k]
-            for j in range(span):
+            for j in range(i + 1):
                 for k in range(d):
                     m[i, j, k] = m[i + 1, j + 1, k] - m[i + 1, 0, k] * row0[j + 1, k]
         if R > 0:
