@@ -4,7 +4,8 @@ Prints, per configuration, the per-frame time of ``Reconstructor.push``
 (median and 99th percentile, microseconds; a timed streamed
 ``Reconstructor.replay``), the frames per second of that stream and of
 the whole-file ``Reconstructor.replay`` (the same frames computed a take
-at a time) with its ratio to realtime, and the memory the stream holds
+at a time) with its ratio to realtime and per CPU second (the steadier
+figure when other processes share the cores), and the memory the stream holds
 after many frames (``tracemalloc``: it must not grow with the stream).
 
 ``--busy`` starts one competing process that loops on the CPU for the
@@ -144,7 +145,7 @@ def _run(args) -> int:
               f"{manifest.input_static.size} input statics)")
         rows = []
         print(f"{'configuration':38s} {'median us':>10s} {'p99 us':>8s} {'stream fps':>11s} "
-              f"{'replay fps':>11s} {'x realtime':>10s}")
+              f"{'replay fps':>11s} {'x realtime':>10s} {'per CPU s':>11s}")
         configs = list(enumerate(CONFIGS, 1))
         if args.only:
             keep = {int(v) for v in args.only.split(",")}
@@ -156,20 +157,24 @@ def _run(args) -> int:
             rec.replay(takes[0][:50])
             push, wall = _stream_times(rec, takes)
             frames = sum(x.shape[0] for x in takes)
-            walls = []
+            walls, cpus = [], []
             for _ in range(3):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 for x in takes:
                     rec.replay(x)
                 walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
             replay_fps = frames / min(walls)
             med, p99 = _pct(push)
             row = {"configuration": name, "median_us": med, "p99_us": p99,
                    "stream_fps": frames / wall, "replay_fps": replay_fps,
-                   "realtime_factor": replay_fps / rec.frame_rate, "frames": frames}
+                   "realtime_factor": replay_fps / rec.frame_rate, "frames": frames,
+                   # per CPU second: the steadier figure on a loaded machine
+                   "replay_fps_cpu": frames / min(cpus)}
             rows.append(row)
             print(f"{name:38s} {med:10.1f} {p99:8.1f} {row['stream_fps']:11.0f} "
-                  f"{replay_fps:11.0f} {row['realtime_factor']:10.0f}")
+                  f"{replay_fps:11.0f} {row['realtime_factor']:10.0f} "
+                  f"{row['replay_fps_cpu']:11.0f}")
         extra = {}
         if args.gc_freeze:
             rec = Reconstructor.from_model_dir(models)
