@@ -37,7 +37,7 @@ from gaitkit.train.utterance import UtteranceResult
 
 __all__ = ["MixturePreparedSet", "MixtureStats", "MixtureAccumulators",
            "accumulate_mixture_utterance", "collect_mixtures", "update_mixtures",
-           "MINMIX"]
+           "MINMIX", "htk_log_likelihoods", "floor_mixes"]
 
 #: HTK's MINMIX: a component with this weight or less is defunct.
 MINMIX = 1.0e-5
@@ -181,6 +181,59 @@ def _htk_full_log_likelihoods(gaussians, x, chunk=256):
             seq = np.concatenate([off[:, None], (xmm * xmm) * inv_diag], axis=1)
             total = np.add.accumulate(seq, axis=1, dtype=f32)[:, -1] + gconst
             out[a:a + chunk, g_col] = (-0.5 * total.astype(np.float64)).astype(f32)
+    return out
+
+
+def htk_log_likelihoods(gaussians, x, chunk=4096):
+    """``log N`` of every Gaussian as HTK's ``MOutP`` computes it, in float32.
+
+    Diagonal (``DOutP``): starting from GCONST, ``(x - mu)^2 / var`` is
+    added element by element.  Full (``FOutP``): the off-diagonal products
+    ``(x_i - mu_i)(x_j - mu_j) P_ij`` are added column by column
+    (``j < i``, ``j`` outer), the sum is doubled, GCONST added, then the
+    diagonal terms.  Every operation is float32, on float32 parameters,
+    in HTK's order, so that decisions HTK takes on these values (HInit's
+    best component of a frame) are taken on the same numbers.
+
+    Parameters
+    ----------
+    gaussians : sequence of Gaussian, length G (all diagonal or all full)
+    x : ndarray, shape (T, n)
+
+    Returns
+    -------
+    ndarray, shape (T, G)
+    """
+    f32 = np.float32
+    # frames along the last axis: each running float32 sum, in HTK's order,
+    # is a sequence of in-place vector additions (faster than accumulate)
+    x32_t = np.ascontiguousarray(np.asarray(x).astype(f32).T)      # (n, T)
+    n, t_len = x32_t.shape
+    out = np.empty((t_len, len(gaussians)))
+    for g_col, g in enumerate(gaussians):
+        mean = g.mean.astype(f32)[:, None]
+        gconst = f32(g.log_norm())
+        if g.is_full:
+            inv = g.inv_covar.astype(f32)
+        else:
+            var = g.variance.astype(f32)[:, None]
+        for a in range(0, t_len, chunk):
+            xmm = x32_t[:, a:a + chunk] - mean                          # (n, t)
+            if g.is_full:
+                total = np.zeros(xmm.shape[1], dtype=f32)
+                for col in range(n - 1):
+                    block = (xmm[col + 1:] * xmm[col]) * inv[col + 1:, col][:, None]
+                    for row in block:
+                        total += row
+                total *= f32(2)
+                total += gconst
+                for row in (xmm * xmm) * np.diag(inv)[:, None]:
+                    total += row
+            else:
+                total = np.full(xmm.shape[1], gconst, dtype=f32)
+                for row in (xmm * xmm) / var:
+                    total += row
+            out[a:a + chunk, g_col] = -0.5 * total.astype(np.float64)
     return out
 
 
@@ -335,6 +388,51 @@ def collect_mixtures(model_set, utterances, *, beam=None, min_log_fwd=10.0,
     return acc
 
 
+def floor_mixes(weights, floor, tool="HInit"):
+    """HInit's and HRest's FloorMixes: weights at or below `floor` raised to
+    it, the others scaled so that all sum to one (float32, as HTK holds them).
+
+    With a zero floor this only renormalises (HInit applies it after the
+    uniform segmentation, HRest after every update of a state with several
+    components, whatever ``-w`` is).
+
+    Parameters
+    ----------
+    weights : sequence of float, length M
+    floor : float
+        Already times MINMIX (``-w f`` gives ``f * 1e-5``).
+    tool : str
+        Named in the error.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+
+    Raises
+    ------
+    GaitkitError
+        The floors alone sum to more than one.
+    """
+    w = np.asarray(weights, dtype=np.float64).astype(np.float32)
+    floor32 = np.float32(floor)
+    low = ~(w > floor32)
+    f_sum = np.float32(0.0)
+    total = np.float32(0.0)
+    for m in range(w.size):                       # HTK's float32 running sums
+        if low[m]:
+            f_sum = np.float32(f_sum + floor32)
+        else:
+            total = np.float32(total + w[m])
+    if float(f_sum) > 1.0:
+        raise GaitkitError(f"{tool} -w: the weight floor {float(floor32):g} times "
+                           f"{int(low.sum())} components is more than 1")
+    w[low] = floor32
+    if total > 0:
+        scale = np.float32((1.0 - float(f_sum)) / float(total))
+        w[~low] = (w[~low] * scale).astype(np.float32)
+    return w.astype(np.float64)
+
+
 def _floor_weights(weights, floor):
     """HERest's FloorMixes: weights at or below `floor` raised to it, the rest scaled."""
     w = weights.astype(np.float32)
@@ -440,7 +538,9 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
     means and variances of the live components; ``-w`` floors the
     weights of a state with several components.  The average log
     probability per example and the stopping test are those of
-    :func:`gaitkit.train.hrest.hrest`.
+    :func:`gaitkit.train.hrest.hrest`.  After each update the weights of a
+    state with several components go through :func:`floor_mixes` (HRest's
+    FloorMixes, floor ``-w`` times MINMIX, 0 without it).
 
     Parameters
     ----------
@@ -499,9 +599,11 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
                                     st.ref_mean[k][m], st.comp_occ[k][m], st.sum_x[k][m],
                                     st.sum_xx[k][m], flags=flags, var_floor=var_floor,
                                     report=report, tool=tool, stacklevel=3)
-            if len(mixes) > 1 and weight_floor:
-                floored = _floor_weights(np.array([mx.weight for mx in mixes]),
-                                         MINMIX * weight_floor)
+            if len(mixes) > 1:
+                # HRest floors (and renormalises) every such state, -w or not
+                floored = floor_mixes([mx.weight for mx in mixes],
+                                      float(np.float32(MINMIX * (weight_floor or 0.0))),
+                                      tool=tool)
                 for mix, value in zip(mixes, floored):
                     mix.weight = float(value)
         result.regularised += report.regularised
