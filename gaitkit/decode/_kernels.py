@@ -23,9 +23,10 @@ def _argmax(v):
 
 @_njit
 def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dmax_pred,
-                follow, margin, succ, succ_within, same_inst, dmin_state, dmax_state, out):
+                follow, margin, succ, succ_within, same_inst, onward, behind, dmin_state,
+                dmax_state, out):
     # log_b (T, S) per network state; pred, log_trans, within, dmin_pred,
-    # dmax_pred (S, K); succ, succ_within, same_inst (S, S) bool;
+    # dmax_pred (S, K); succ, succ_within, same_inst, onward, behind (S, S) bool;
     # dmin_state, dmax_state (S,); out (T,) the decided states.
     # OnlineDecoder._best_predecessor (with the step-duration bounds when
     # `bounded`) and _follow (re-synchronising when `follow`), per frame.
@@ -91,6 +92,9 @@ def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dm
                 long_enough = decided_dur >= dmin_state[j]
                 for i in range(S):
                     ok[i] = (succ_within[j, i] or long_enough) and succ[j, i]
+                    # nor re-synchronise back inside the step
+                    row[i] = -np.inf if behind[j, i] else delta[i]
+                b = _argmax(row)
             for i in range(S):
                 row[i] = delta[i] if ok[i] else -np.inf
             local = _argmax(row)
@@ -98,7 +102,8 @@ def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dm
             if not ok[local] or delta[b] - delta[local] > margin:
                 nxt = b
                 resyncs += 1
-        decided_dur = decided_dur + 1 if j >= 0 and succ_within[j, nxt] else 1
+        # a re-synchronisation forward inside the step keeps its count
+        decided_dur = decided_dur + 1 if j >= 0 and onward[j, nxt] else 1
         decided = nxt
         out[t] = nxt
     return -1, resyncs
@@ -111,5 +116,5 @@ def warm_up():
     ione = np.zeros((1, 1), np.int64)
     bone = np.ones((1, 1), np.bool_)
     viterbi_run(np.zeros(1), np.zeros((2, 1)), ione, one, True, bone, ione + 1, ione + 9,
-                True, 1.0, bone, bone, bone, np.ones(1, np.int64), np.ones(1, np.int64) * 9,
-                np.empty(2, np.int64))
+                True, 1.0, bone, bone, bone, bone, ~bone, np.ones(1, np.int64),
+                np.ones(1, np.int64) * 9, np.empty(2, np.int64))

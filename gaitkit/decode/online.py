@@ -554,7 +554,7 @@ class OnlineDecoder:
             np.ascontiguousarray(dmax_pred, dtype=np.int64),
             self.resync is not None,
             self._resync_margin if self.resync is not None else 0.0,
-            self._succ, self._succ_within, self._same_inst,
+            self._succ, self._succ_within, self._same_inst, self._onward, self._behind,
             self._dmin_state.astype(np.int64), self._dmax_state.astype(np.int64), out)
         if bad >= 0:
             raise GaitkitError(f"frame {bad}: no state of the network can emit it "
