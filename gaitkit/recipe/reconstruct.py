@@ -198,7 +198,8 @@ def replay_timing(rec: Reconstructor, whole: ReplayResult, streamed: ReplayResul
 
 
 def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
-                     labels_path=None, mixtures=None, **options) -> dict:
+                     labels_path=None, mixtures=None, reconstructor=None,
+                     **options) -> dict:
     """``gaitkit reconstruct``: BVH in, full-body BVH out.
 
     Parameters
@@ -213,6 +214,9 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
     mixtures : int, optional
         The model folder's training round of this many mixture components
         per state (default: its final models).
+    reconstructor : Reconstructor, optional
+        One already built from `model_dir` (then neither `mixtures` nor
+        `options`): a caller that reconstructs many takes builds it once.
     **options
         :class:`~gaitkit.realtime.reconstructor.Reconstructor` options.
 
@@ -222,7 +226,10 @@ def reconstruct_file(model_dir, input_bvh, output_bvh, *, stats_path=None,
         Timing statistics (``timing``, see :func:`replay_timing`) and the
         options used.
     """
-    rec = Reconstructor.from_model_dir(model_dir, mixtures=mixtures, **options)
+    if reconstructor is not None and (options or mixtures is not None):
+        raise UsageError("reconstruct_file takes a reconstructor or options, not both")
+    rec = reconstructor if reconstructor is not None else \
+        Reconstructor.from_model_dir(model_dir, mixtures=mixtures, **options)
     motion = read_bvh(input_bvh)
     out, result = reconstruct_motion(rec, motion)
     write_bvh(output_bvh, out)
