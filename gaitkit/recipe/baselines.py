@@ -9,6 +9,7 @@ added delay).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
 from gaitkit.errors import GaitkitError
@@ -52,9 +53,9 @@ class RidgeRegression:
         self.alpha = None
 
     @staticmethod
-    def _solve(x, y, alpha):
-        n = x.shape[1]
-        return np.linalg.solve(x.T @ x + alpha * np.eye(n), x.T @ y)
+    def _solve(gram, cross, alpha):
+        n = gram.shape[0]
+        return np.linalg.solve(gram + alpha * np.eye(n), cross)
 
     def fit(self, xs, ys):
         """Fit on a list of takes.
@@ -72,20 +73,23 @@ class RidgeRegression:
         self.y_mean = y_all.mean(0)
         zs = [(a - self.x_mean) / self.x_std for a in xs]
         cs = [b - self.y_mean for b in ys]
+        # the normal equations of every take, summed: a fold's are the sum
+        # minus the held-out take's (no refit over the other takes' frames)
+        grams = [z.T @ z for z in zs]
+        crosses = [z.T @ c for z, c in zip(zs, cs)]
+        gram, cross = sum(grams), sum(crosses)
         if len(xs) >= 2:
             errors = []
             for alpha in self.alphas:
                 err = 0.0
                 for k in range(len(zs)):
-                    xtr = np.concatenate(zs[:k] + zs[k + 1:])
-                    ytr = np.concatenate(cs[:k] + cs[k + 1:])
-                    w = self._solve(xtr, ytr, alpha)
+                    w = self._solve(gram - grams[k], cross - crosses[k], alpha)
                     err += float(np.sum((zs[k] @ w - cs[k]) ** 2))
                 errors.append(err)
             self.alpha = self.alphas[int(np.argmin(errors))]
         else:
             self.alpha = self.alphas[len(self.alphas) // 2]
-        self.coef = self._solve(np.concatenate(zs), np.concatenate(cs), self.alpha)
+        self.coef = self._solve(gram, cross, self.alpha)
         return self
 
     def predict(self, x) -> np.ndarray:
@@ -120,9 +124,11 @@ class GaussianMixtureRegression:
         k = self.n_components
         out = np.empty((z.shape[0], k))
         for j in range(k):
-            d = z - self.means[j]
-            sol = np.linalg.solve(self._chol[j], d.T)
-            out[:, j] = (np.log(self.weights[j]) - 0.5 * np.sum(sol * sol, axis=0)
+            # |L^-1 d|^2 as one (T, n) x (n, n) product with the inverse
+            # Cholesky factor: a GEMM, several times faster than a solve
+            # with T right-hand sides
+            sol = (z - self.means[j]) @ self._chol_inv[j].T
+            out[:, j] = (np.log(self.weights[j]) - 0.5 * np.einsum("tn,tn->t", sol, sol)
                          - np.sum(np.log(np.diag(self._chol[j])))
                          - 0.5 * z.shape[1] * np.log(2 * np.pi))
         return out
@@ -172,11 +178,14 @@ class GaussianMixtureRegression:
         self.weights = nk / nk.sum()
         self.means = (resp.T @ z) / nk[:, None]
         self.covs = []
+        eye = np.eye(z.shape[1])
         for j in range(resp.shape[1]):
-            d = z - self.means[j]
-            c = (resp[:, j, None] * d).T @ d / nk[j]
-            self.covs.append(c + self.reg * np.eye(z.shape[1]))
+            # sum_t r_tj d_t d_t^T as X^T X with X = sqrt(r) d: numpy's
+            # matmul then runs the symmetric rank-k update (half the work)
+            x = np.sqrt(resp[:, j, None]) * (z - self.means[j])
+            self.covs.append((x.T @ x) / nk[j] + self.reg * eye)
         self._chol = [np.linalg.cholesky(c) for c in self.covs]
+        self._chol_inv = [solve_triangular(c, eye, lower=True) for c in self._chol]
 
     def predict(self, x) -> np.ndarray:
         """``E[y | x]`` for inputs of shape (T, nx)."""
@@ -186,7 +195,7 @@ class GaussianMixtureRegression:
         preds = []
         for j in range(self.n_components):
             d = zx - self.means[j, :nx]
-            sol = np.linalg.solve(self._sxx_chol[j], d.T)
+            sol = solve_triangular(self._sxx_chol[j], d.T, lower=True)
             log_w[:, j] = (np.log(self.weights[j]) - 0.5 * np.sum(sol * sol, 0)
                            - np.sum(np.log(np.diag(self._sxx_chol[j]))))
             preds.append(self.means[j, nx:] + d @ self._regs[j].T)

@@ -46,7 +46,8 @@ from gaitkit.recipe.metrics import geodesic_angle, jerk_ratio, position_error
 from gaitkit.realtime.reconstructor import Reconstructor
 
 __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "PAPER", "TakeScorer", "reconstructor_row",
-           "regression_row", "evaluate", "format_table", "take_style", "load_takes"]
+           "regression_row", "evaluate", "fit_baselines", "format_table", "take_style",
+           "load_takes"]
 
 #: The paper's set-up: the exact regression, the decoder on the mapping's
 #: input deciding the best partial path, no step-duration bounds.
@@ -211,6 +212,13 @@ def _baseline_name(label, ctx):
     return f"{label} baseline, " + ("current frame" if ctx == 0 else f"{ctx + 1} frames stacked")
 
 
+def _fit_baseline(label, ctx, xs, ys, gmr_components):
+    """One frame-wise baseline fitted on the training takes' inputs `xs` and outputs `ys`."""
+    model_cls, kwargs = ((RidgeRegression, {}) if label == "ridge" else
+                         (GaussianMixtureRegression, {"n_components": gmr_components}))
+    return model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys)
+
+
 @dataclass
 class _RowContext:
     """What every row of one evaluation needs (sent to each worker once)."""
@@ -233,18 +241,47 @@ def _row_task(ctx: _RowContext, task) -> dict:
         rec = Reconstructor(ctx.model_set, ctx.trained_on, train_mean=ctx.train_mean,
                             **dict(ctx.base, **spec))
         return reconstructor_row(name, rec, ctx.test, ctx.scorer)
-    label, c = spec
-    model_cls, kwargs = ((RidgeRegression, {}) if label == "ridge" else
-                         (GaussianMixtureRegression, {"n_components": ctx.gmr_components}))
-    model = model_cls(**kwargs).fit([stack_context(x, c) for x in ctx.train_inputs],
-                                    ctx.train_outputs)
+    if kind == "fitted":                # fitted by the caller (fit_baselines)
+        model, c = spec
+    else:
+        label, c = spec
+        model = _fit_baseline(label, c, ctx.train_inputs, ctx.train_outputs,
+                              ctx.gmr_components)
     return regression_row(name, lambda x: model.predict(stack_context(x, c)), ctx.test,
                           ctx.scorer, ctx.in_static)
 
 
+def fit_baselines(corpus_dir, *, context=4, gmr_components=8, progress=None) -> list:
+    """The frame-wise baselines of :func:`evaluate`, fitted on the ``train``
+    takes of a corpus: ``[(row name, model, frames of context)]``.
+
+    They need the corpus only (not the models), so a caller may fit them
+    while it trains (``gaitkit demo`` does, in a second thread: the fits
+    are BLAS products, which release the GIL).
+    """
+    corpus_dir = os.fspath(corpus_dir)
+    corpus = Manifest.of_corpus(corpus_dir)
+    train = load_takes(corpus_dir, corpus, "train")
+    if not train:
+        raise UsageError(f"{corpus_dir}: the corpus has no training takes (the style "
+                         f"classifier and the baselines are trained on them)")
+    in_static = np.asarray(corpus.input_static, dtype=np.intp)
+    out_static = np.asarray(corpus.output_static, dtype=np.intp)
+    xs = [s[:, in_static] for _, _, s in train]
+    ys = [s[:, out_static] for _, _, s in train]
+    out = []
+    for label in ("ridge", "GMR"):
+        for ctx in (0, context):
+            name = _baseline_name(label, ctx)
+            if progress:
+                progress(name)
+            out.append((name, _fit_baseline(label, ctx, xs, ys, gmr_components), ctx))
+    return out
+
+
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
              context=4, gmr_components=8, base_options=None, progress=None,
-             mixtures=None, finished=None, engine=None) -> dict:
+             mixtures=None, fitted_baselines=None, finished=None, engine=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -270,6 +307,9 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     mixtures : int, optional
         The model folder's training round of this many mixture components
         per state (default: its final models).
+    fitted_baselines : list, optional
+        What :func:`fit_baselines` returned for this corpus (then
+        `context` and `gmr_components` are its); fitted here when not given.
     finished : callable, optional
         ``finished(name)`` after each row, in the order they finish.
     engine : optional
@@ -309,8 +349,11 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     out_static = scorer.out_static
     tasks = [("reconstructor", name, opts) for name, opts in conditions]
     if baselines:
-        tasks += [("baseline", _baseline_name(label, ctx), (label, ctx))
-                  for label in ("ridge", "GMR") for ctx in (0, context)]
+        if fitted_baselines is not None:
+            tasks += [("fitted", name, (model, ctx)) for name, model, ctx in fitted_baselines]
+        else:
+            tasks += [("baseline", _baseline_name(label, ctx), (label, ctx))
+                      for label in ("ridge", "GMR") for ctx in (0, context)]
     shared = _RowContext(model_set, trained_on, stats.mean if stats is not None else None,
                          dict(base_options or {}), test, scorer, in_static,
                          [s[:, in_static] for _, _, s in train] if baselines else None,
