@@ -17,8 +17,16 @@ back).  Every engine's accumulators are checked to be bit-identical.
 
 Usage::
 
-    python tools/bench_cluster.py [--frames 1000000] [--workers 1,2]
+    python tools/bench_cluster.py [--frames 1000000] [--workers 1,2] [--repeats 3]
                                   [--shard-frames 50000] [--out out/bench_cluster]
+
+Each repeat runs one iteration on every engine in turn (in process, 1
+worker, 2 workers; each cluster started for its turn only), so the load
+of a shared machine falls on all of them alike; the table gives each
+engine's median and the median over repeats of its ratio to the
+in-process run.  A second table gives the CPU seconds of the client and
+of each worker per iteration, which other processes on the machine do
+not change, and the speed-up they imply on an idle machine.
 
 The corpus and models are kept in ``--out`` and reused by later runs.
 The load average of the machine is printed with the figures.
@@ -26,9 +34,12 @@ The load average of the machine is printed with the figures.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import pickle
+import resource
+import statistics
 import sys
 import time
 
@@ -72,6 +83,24 @@ def _worker_peak_mb():
     return _status_kb("VmHWM") / 1024.0
 
 
+def _cpu_seconds():
+    # user + system CPU of the calling process, all its threads
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _pid_and_cpu():
+    return os.getpid(), _cpu_seconds()
+
+
+def _cluster_cpu(engine):
+    """CPU seconds so far of every worker process, and of the scheduler when it
+    is not this process (a LocalCluster's runs in the client's)."""
+    client = engine._client
+    pid, sched = client.run_on_scheduler(_pid_and_cpu)
+    return client.run(_cpu_seconds), (None if pid == os.getpid() else sched)
+
+
 def build(out, frames, shard_frames):
     corpus = os.path.join(out, f"corpus_{frames}")
     takes = max(1, math.ceil(frames / (STYLES * SECONDS * FPS)))
@@ -101,12 +130,27 @@ def build(out, frames, shard_frames):
     return ms, utts
 
 
+def _cpu_delta(before, engine):
+    client0, cluster0 = before
+    client = _cpu_seconds() - client0
+    if engine is None:
+        return client, [], 0.0
+    workers, scheduler = _cluster_cpu(engine)
+    return (client, [workers[w] - cluster0[0].get(w, 0.0) for w in sorted(workers)],
+            None if scheduler is None else scheduler - cluster0[1])
+
+
 def iteration(ms, utts, engine, shard_frames):
     t0 = time.perf_counter()
     acc, _ = collect_sharded(ms, utts, engine, shard_frames=shard_frames)
+    t1, c1 = time.perf_counter(), _cpu_seconds()
     model = pickle.loads(pickle.dumps(ms))          # the M-step edits its model set
     reestimate(model, acc)
+    mstep[0] = time.perf_counter() - t1, _cpu_seconds() - c1
     return acc, time.perf_counter() - t0
+
+
+mstep = [(0.0, 0.0)]                    # the last iteration's M-step: wall, CPU seconds
 
 
 def _bits(acc):
@@ -119,6 +163,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=1_000_000)
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--shard-frames", type=int, default=50_000)
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="iterations per engine, the engines taking turns")
     ap.add_argument("--out", default=os.path.join(ROOT, "out", "bench_cluster"))
     args = ap.parse_args(argv)
     use_threads(1)
@@ -131,50 +177,103 @@ def main(argv=None):
     model_bytes = len(pickle.dumps(ms))
     task_bytes = sum(len(pickle.dumps(s)) for s in shards)
 
-    rows = []
-    rss0 = _status_kb("VmRSS")
-    _reset_peak()
-    ref, seconds = iteration(ms, utts, None, args.shard_frames)
-    client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
+    counts = [int(w) for w in args.workers.split(",") if w]
+    names = ["in process"] + [f"{n} worker{'s' if n > 1 else ''}" for n in counts]
+    seconds = {name: [] for name in names}
+    cpu = {name: [] for name in names}      # (client, [each worker], scheduler) CPU seconds
+    loads = []
+    client_mb, peaks, start_up = {}, {}, {}
+    ref = None
+    for rep in range(args.repeats):
+        # the engines take turns within each repeat, so that a change of the
+        # machine's load falls on all of them alike; each cluster is started
+        # for its turn only, so that no idle scheduler runs beside another
+        # engine's iteration
+        for name, n in zip(names, [0] + counts):
+            with contextlib.ExitStack() as stack:
+                engine = None
+                if n:
+                    t0 = time.perf_counter()
+                    engine = stack.enter_context(DaskEngine(workers=n, timeout=60))
+                    start_up.setdefault(name, []).append(time.perf_counter() - t0)
+                loads.append(os.getloadavg()[0])
+                rss0 = _status_kb("VmRSS")
+                _reset_peak()
+                cpu0 = _cpu_seconds(), _cluster_cpu(engine) if engine is not None else None
+                acc, took = iteration(ms, utts, engine, args.shard_frames)
+                cpu[name].append(_cpu_delta(cpu0, engine) + mstep[0])
+                client_mb[name] = max(client_mb.get(name, 0.0),
+                                      (_status_kb("VmHWM") - rss0) / 1024.0)
+                if engine is not None:
+                    peaks[name] = engine._client.run(_worker_peak_mb)
+            if ref is None:
+                ref = acc
+            elif _bits(acc) != _bits(ref):
+                raise SystemExit(f"{name}: the accumulators differ from in process")
+            seconds[name].append(took)
+            c = cpu[name][-1]
+            print(f"repeat {rep + 1}: {name} {took:.1f} s, CPU s client {c[0]:.1f} workers "
+                  f"{' / '.join(f'{v:.1f}' for v in c[1]) or '-'} "
+                  f"(load average {loads[-1]:.2f})", flush=True)
     acc_bytes = len(pickle.dumps(ref))
-    rows.append(("in process", seconds, client_mb, "-", 0))
-    base = seconds
-    for n in [int(w) for w in args.workers.split(",") if w]:
-        t0 = time.perf_counter()
-        with DaskEngine(workers=n, timeout=60) as engine:
-            start_up = time.perf_counter() - t0
-            rss0 = _status_kb("VmRSS")
-            _reset_peak()
-            acc, seconds = iteration(ms, utts, engine, args.shard_frames)
-            client_mb = (_status_kb("VmHWM") - rss0) / 1024.0
-            peaks = engine._client.run(_worker_peak_mb)
-        if _bits(acc) != _bits(ref):
-            raise SystemExit(f"{n} workers: the accumulators differ from in process")
-        sent = n * model_bytes + task_bytes + len(shards) * acc_bytes
-        rows.append((f"{n} worker{'s' if n > 1 else ''} (start-up {start_up:.1f} s)", seconds,
-                     client_mb, " / ".join(f"{v:.0f}" for v in peaks.values()), sent))
-    print("\n| engine | s / iteration | frames/s | vs in process | client growth MB "
-          "| worker peak MB | bytes sent |")
+    base = statistics.median(seconds["in process"])
+    print(f"\n| engine | s / iteration (median of {args.repeats}) | frames/s | vs in process "
+          "(median of the repeats' ratios) | client growth MB | worker peak MB | bytes sent |")
     print("|---|---|---|---|---|---|---|")
-    for name, seconds, client_mb, workers, sent in rows:
-        print(f"| {name} | {seconds:.1f} | {n_frames / seconds:,.0f} | {base / seconds:.2f}x "
-              f"| {client_mb:.0f} | {workers} | {sent / 1e6:.1f} MB |")
-    per_core = n_frames / base
-    print(f"\nbit-identical accumulators on every engine; load average "
+    ratios = {}
+    for name, n in zip(names, [0] + counts):
+        med = statistics.median(seconds[name])
+        ratios[name] = statistics.median(b / t for b, t in zip(seconds["in process"],
+                                                                  seconds[name]))
+        sent = n * model_bytes + task_bytes + len(shards) * acc_bytes if n else 0
+        label = name + (f" (start-up {statistics.median(start_up[name]):.1f} s)" if n else "")
+        workers = " / ".join(f"{v:.0f}" for v in peaks[name].values()) if n else "-"
+        print(f"| {label} | {med:.1f} | {n_frames / med:,.0f} | {ratios[name]:.2f}x "
+              f"| {client_mb[name]:.0f} | {workers} | {f'{sent / 1e6:.1f} MB' if n else '-'} |")
+    # CPU seconds do not depend on how many other processes share the cores:
+    # they show what each engine costs, and so what it would give on an idle
+    # machine, when the wall-clock figures of a busy one cannot
+    # idle estimate: the M-step (client) after the busiest worker's E-step,
+    # and never less than all the CPU time shared out over the cores (one per
+    # worker and one for the client, as many as the machine has)
+    print("\n| engine | CPU s / iteration: client (of which M-step) | each worker | "
+          "E-step CPU over in process | idle estimate vs in process |")
+    print("|---|---|---|---|---|")
+    base_cpu = statistics.median(c[0] for c in cpu["in process"])
+    base_e = base_cpu - statistics.median(c[4] for c in cpu["in process"])
+    idle_ratio = {}
+    for name, n in zip(names, [0] + counts):
+        client = statistics.median(c[0] for c in cpu[name])
+        m_cpu = statistics.median(c[4] for c in cpu[name])
+        if not n:
+            print(f"| {name} | {client:.1f} ({m_cpu:.1f}) | - | 1.00x | 1.00x |")
+            continue
+        each = [statistics.median(c[1][k] for c in cpu[name]) for k in range(n)]
+        sched = [c[2] for c in cpu[name] if c[2] is not None]
+        total = client + sum(each) + (statistics.median(sched) if sched else 0.0)
+        cores = min(os.cpu_count() or 1, n + 1)     # the workers' and the client's
+        idle = max(max(each) + m_cpu, total / cores)
+        idle_ratio[name] = base_cpu / idle
+        print(f"| {name} | {client:.1f} ({m_cpu:.1f}) | {' / '.join(f'{v:.1f}' for v in each)}"
+              f" | {sum(each) / base_e:.2f}x | {base_cpu / idle:.2f}x |")
+    print(f"\nbit-identical accumulators on every engine and repeat; load average "
+          f"{min(loads):.2f} to {max(loads):.2f} at the iterations' starts, "
           f"{os.getloadavg()[0]:.2f} at the end")
-    multi = [(int(w), r) for w, r in zip([w for w in args.workers.split(",") if w], rows[1:])
-             if int(w) > 1]
+    multi = [(n, name) for n, name in zip(counts, names[1:]) if n > 1]
     if not multi:
         return
-    n, (_, seconds, *_rest) = multi[-1]
-    eff = base / seconds / n            # parallel efficiency measured at n workers
+    n, name = multi[-1]
     hours100 = 100 * 3600 * FPS
-    print(f"100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration at the measured "
-          f"{per_core:,.0f} frames/s of one core and the efficiency {eff:.2f} measured "
-          f"with {n} workers:")
-    for cores in (1, 8, 64):
-        t = hours100 / (per_core * (cores * eff if cores > 1 else 1))
-        print(f"  {cores:2d} cores: {t / 60:.1f} min")
+    print(f"\n100 h at {FPS:g} fps = {hours100:,.0f} frames; one iteration on 1, 8 and 64 "
+          f"cores at the parallel efficiency of {n} workers:")
+    # from the wall clock (right on an idle machine), and from the CPU seconds
+    # (one core's frames per CPU second, the idle estimate's efficiency)
+    for what, per_core, eff in (("wall clock", n_frames / base, ratios[name] / n),
+                                ("CPU seconds", n_frames / base_cpu, idle_ratio[name] / n)):
+        times = [hours100 / (per_core * (c * eff if c > 1 else 1)) / 60 for c in (1, 8, 64)]
+        print(f"  {what}: {per_core:,.0f} frames/s of one core, efficiency {eff:.2f}: "
+              + ", ".join(f"{c} cores {t:.1f} min" for c, t in zip((1, 8, 64), times)))
+
 
 if __name__ == "__main__":
     main()

@@ -29,6 +29,7 @@ import json
 import os
 import re
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -207,6 +208,49 @@ def _summarise(name, per_take, styles_true, styles_pred, timing=None):
     return row
 
 
+def _baseline_name(label, ctx):
+    return f"{label} baseline, " + ("current frame" if ctx == 0 else f"{ctx + 1} frames stacked")
+
+
+def _fit_baseline(label, ctx, xs, ys, gmr_components):
+    """One frame-wise baseline fitted on the training takes' inputs `xs` and outputs `ys`."""
+    model_cls, kwargs = ((RidgeRegression, {}) if label == "ridge" else
+                         (GaussianMixtureRegression, {"n_components": gmr_components}))
+    return model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys)
+
+
+@dataclass
+class _RowContext:
+    """What every row of one evaluation needs (sent to each worker once)."""
+    model_set: object
+    trained_on: Manifest
+    train_mean: object
+    base: dict
+    test: list
+    scorer: TakeScorer
+    in_static: np.ndarray
+    train_inputs: list | None
+    train_outputs: list | None
+    gmr_components: int
+
+
+def _row_task(ctx: _RowContext, task) -> dict:
+    """One row of the table: a reconstructor condition or a frame-wise baseline."""
+    kind, name, spec = task
+    if kind == "reconstructor":
+        rec = Reconstructor(ctx.model_set, ctx.trained_on, train_mean=ctx.train_mean,
+                            **dict(ctx.base, **spec))
+        return reconstructor_row(name, rec, ctx.test, ctx.scorer)
+    if kind == "fitted":                # fitted by the caller (fit_baselines)
+        model, c = spec
+    else:
+        label, c = spec
+        model = _fit_baseline(label, c, ctx.train_inputs, ctx.train_outputs,
+                              ctx.gmr_components)
+    return regression_row(name, lambda x: model.predict(stack_context(x, c)), ctx.test,
+                          ctx.scorer, ctx.in_static)
+
+
 def fit_baselines(corpus_dir, *, context=4, gmr_components=8, progress=None) -> list:
     """The frame-wise baselines of :func:`evaluate`, fitted on the ``train``
     takes of a corpus: ``[(row name, model, frames of context)]``.
@@ -226,22 +270,18 @@ def fit_baselines(corpus_dir, *, context=4, gmr_components=8, progress=None) -> 
     xs = [s[:, in_static] for _, _, s in train]
     ys = [s[:, out_static] for _, _, s in train]
     out = []
-    for label, model_cls, kwargs in (("ridge", RidgeRegression, {}),
-                                     ("GMR", GaussianMixtureRegression,
-                                      {"n_components": gmr_components})):
+    for label in ("ridge", "GMR"):
         for ctx in (0, context):
-            name = f"{label} baseline, " + ("current frame" if ctx == 0
-                                            else f"{ctx + 1} frames stacked")
+            name = _baseline_name(label, ctx)
             if progress:
                 progress(name)
-            out.append((name, model_cls(**kwargs).fit([stack_context(x, ctx) for x in xs], ys),
-                        ctx))
+            out.append((name, _fit_baseline(label, ctx, xs, ys, gmr_components), ctx))
     return out
 
 
 def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=True,
              context=4, gmr_components=8, base_options=None, progress=None,
-             mixtures=None, fitted_baselines=None) -> dict:
+             mixtures=None, fitted_baselines=None, finished=None, engine=None) -> dict:
     """Run every condition on the test takes of a corpus (module doc).
 
     Parameters
@@ -263,13 +303,21 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     base_options : dict, optional
         Options common to every reconstructor row (e.g. the recipe's).
     progress : callable, optional
-        ``progress(name)`` before each row.
+        ``progress(name)`` before each row (in process only).
     mixtures : int, optional
         The model folder's training round of this many mixture components
         per state (default: its final models).
     fitted_baselines : list, optional
         What :func:`fit_baselines` returned for this corpus (then
         `context` and `gmr_components` are its); fitted here when not given.
+    finished : callable, optional
+        ``finished(name)`` after each row, in the order they finish.
+    engine : optional
+        Where the rows run (:mod:`gaitkit.recipe.cluster`), one task per
+        row; in this process, one row after another, when None.  The
+        figures are the same on every engine; only the timing columns
+        (``median_us``, ``p99_us``, ``replay_fps``) are measured where the
+        row ran.
 
     Returns
     -------
@@ -299,23 +347,31 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     scorer = TakeScorer(corpus, train)
     in_static = np.asarray(corpus.input_static, dtype=np.intp)
     out_static = scorer.out_static
-    rows = []
-    base = dict(base_options or {})
-    for name, opts in conditions:
-        if progress:
-            progress(name)
-        rec = Reconstructor(model_set, trained_on,
-                            train_mean=stats.mean if stats is not None else None,
-                            **dict(base, **opts))
-        rows.append(reconstructor_row(name, rec, test, scorer))
+    tasks = [("reconstructor", name, opts) for name, opts in conditions]
     if baselines:
-        if fitted_baselines is None:
-            fitted_baselines = fit_baselines(corpus_dir, context=context,
-                                             gmr_components=gmr_components, progress=progress)
-        for name, model, ctx in fitted_baselines:
-            rows.append(regression_row(
-                name, lambda x, m=model, c=ctx: m.predict(stack_context(x, c)),
-                test, scorer, in_static))
+        if fitted_baselines is not None:
+            tasks += [("fitted", name, (model, ctx)) for name, model, ctx in fitted_baselines]
+        else:
+            tasks += [("baseline", _baseline_name(label, ctx), (label, ctx))
+                      for label in ("ridge", "GMR") for ctx in (0, context)]
+    shared = _RowContext(model_set, trained_on, stats.mean if stats is not None else None,
+                         dict(base_options or {}), test, scorer, in_static,
+                         [s[:, in_static] for _, _, s in train] if baselines else None,
+                         [s[:, out_static] for _, _, s in train] if baselines else None,
+                         gmr_components)
+    if engine is None:
+        rows = []
+        for task in tasks:
+            if progress:
+                progress(task[1])
+            rows.append(_row_task(shared, task))
+            if finished:
+                finished(task[1])
+    else:
+        # one task per row; the rows come back in table order whatever finished first
+        rows = engine.map(_row_task, tasks, shared=(shared,), label="evaluate rows",
+                          names=[f"row {t[1]!r}" for t in tasks],
+                          finished=(lambda k, _: finished(tasks[k][1])) if finished else None)
     real_acc = float(np.mean([scorer.classify(s[:, out_static]) == st for _, st, s in test]))
     return {"rows": rows, "chance": 1.0 / len(scorer.styles), "styles": scorer.styles,
             "real_legs_style_acc": real_acc, "test_takes": [n for n, _, _ in test],
