@@ -12,7 +12,7 @@ decisions: the recursion only adds, compares and counts).  Figures:
 """
 from __future__ import annotations
 
-import os
+from gaitkit.compiled import resolve_kernels
 
 __all__ = ["kernels"]
 
@@ -21,16 +21,7 @@ _KERNELS = []          # [None] or [module]: resolved on first use, then kept
 
 def kernels():
     """The compiled kernel module, or None (numba missing, or ``GAITKIT_NUMBA=0``)."""
-    if _KERNELS:
-        return _KERNELS[0]
-    if os.environ.get("GAITKIT_NUMBA", "1") == "0":
-        return None
-    try:
-        kern = _load()
-    except ImportError:
-        kern = None
-    _KERNELS.append(kern)
-    return kern
+    return resolve_kernels(_KERNELS, _load)
 
 
 def _load():

@@ -25,9 +25,7 @@ Kernels
 """
 from __future__ import annotations
 
-import os
-
-import numpy as np
+from gaitkit.compiled import resolve_kernels
 
 __all__ = ["kernels"]
 
@@ -36,16 +34,7 @@ _KERNELS = []          # [None] or [namespace]: resolved on first use, then kept
 
 def kernels():
     """The compiled kernels, or None (numba missing, or ``GAITKIT_NUMBA=0``)."""
-    if _KERNELS:
-        return _KERNELS[0]
-    if os.environ.get("GAITKIT_NUMBA", "1") == "0":
-        return None
-    try:
-        kern = _load()
-    except ImportError:
-        kern = None
-    _KERNELS.append(kern)
-    return kern
+    return resolve_kernels(_KERNELS, _load)
 
 
 def _load():
