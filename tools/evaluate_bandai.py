@@ -67,6 +67,7 @@ from gaitkit.mocap import features as F
 from gaitkit.recipe import evaluate as E
 from gaitkit.recipe.config import config_digest, load_config
 from gaitkit.recipe.demo import prepare_config
+from gaitkit.recipe.loso import loso_summary
 from gaitkit.recipe.prepare import prepare_corpus
 from gaitkit.recipe.train import train_models
 from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
@@ -323,25 +324,6 @@ def experiment_loso(args, config):
     log(text)
     _print_warnings(seen)
     return summary
-
-
-def loso_summary(folds) -> dict:
-    """Mean over folds (each fold weighs the same) of every row's figures."""
-    rows = []
-    for name in [r["condition"] for r in folds[0][1]["rows"]]:
-        per = [next(r for r in res["rows"] if r["condition"] == name) for _, res in folds]
-        row = {"condition": name, "folds": len(per)}
-        for key in ("rot_deg", "pos", "jerk", "median_us", "p99_us", "replay_fps"):
-            vals = [r[key] for r in per if key in r]
-            if vals:
-                row[key] = float(np.mean(vals))
-                if key in ("rot_deg", "pos"):
-                    row[key + "_sd"] = float(np.std(vals))
-        rows.append(row)
-    return {"rows": rows, "folds": [s for s, _ in folds],
-            "per_fold": {s: [{k: r[k] for k in ("condition", "rot_deg", "pos", "jerk")}
-                             for r in res["rows"]] for s, res in folds},
-            "fold_seconds": {s: res["fold_seconds"] for s, res in folds}}
 
 
 def format_loso(summary) -> str:
