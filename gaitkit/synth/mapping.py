@@ -112,7 +112,50 @@ def state_gaussian(state) -> Gaussian:
     return Gaussian.full(mean, inv)
 
 
-class StateMapping:
+class StateTable:
+    """What every state-wise mapping shares: its states found by label, its
+    input checked.
+
+    A subclass sets ``labels``, ``_index`` (label -> state number) and
+    ``nx`` (observed dimensions) in its constructor, and names in
+    :attr:`state_pdf` what it takes of each emitting state.
+    """
+
+    #: what the mapping takes of an emitting state (a function of the state)
+    state_pdf = None
+
+    @classmethod
+    def from_model_set(cls, model_set, x_dims, y_dims, **kwargs):
+        """A mapping for every emitting state of a model set.
+
+        States are numbered in model order (``model_set.hmms``), then state
+        order (2 .. N-1); ``labels[i]`` is ``(model name, HTK state
+        number)`` and :meth:`index` finds a state's number.  Tied states
+        appear once per model that uses them (same numbers).
+        """
+        pdfs, labels = [], []
+        for hmm, k, state in model_set.emitting_states():
+            pdfs.append(cls.state_pdf(state))
+            labels.append((hmm.name, k))
+        kwargs.setdefault("labels", labels)
+        return cls(pdfs, x_dims, y_dims, **kwargs)
+
+    def index(self, label, state_number=None) -> int:
+        """The state index of a label, or of ``(model name, state number)``."""
+        key = label if state_number is None else (label, int(state_number))
+        try:
+            return self._index[key]
+        except KeyError:
+            raise GaitkitError(f"no state {key!r} in the mapping") from None
+
+    def _x(self, x):
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape[-1] != self.nx:
+            raise GaitkitError(f"input has {x.shape[-1]} values, the mapping observes {self.nx}")
+        return x
+
+
+class StateMapping(StateTable):
     """Per-state conditional Gaussians of `y_dims` given `x_dims`.
 
     Parameters
@@ -156,6 +199,8 @@ class StateMapping:
     identity : bool
         True when every regression is zero (diagonal models).
     """
+
+    state_pdf = staticmethod(state_gaussian)
 
     def __init__(self, gaussians, x_dims, y_dims, *, covariance="diag",
                  diag_precision="variance", labels=None, warn=True, condition=True,
@@ -219,36 +264,6 @@ class StateMapping:
             warnings.warn("the models have no covariance between observed and synthesised "
                           "dimensions (diagonal covariances?): the mapping is the identity on "
                           "means, every frame gets its state's mean", GaitkitWarning, stacklevel=2)
-
-    @classmethod
-    def from_model_set(cls, model_set, x_dims, y_dims, **kwargs) -> "StateMapping":
-        """A mapping for every emitting state of a model set.
-
-        States are numbered in model order (``model_set.hmms``), then state
-        order (2 .. N-1); ``labels[i]`` is ``(model name, HTK state
-        number)`` and :meth:`index` finds a state's number.  Tied states
-        appear once per model that uses them (same numbers).
-        """
-        gaussians, labels = [], []
-        for hmm, k, state in model_set.emitting_states():
-            gaussians.append(state_gaussian(state))
-            labels.append((hmm.name, k))
-        kwargs.setdefault("labels", labels)
-        return cls(gaussians, x_dims, y_dims, **kwargs)
-
-    def index(self, label, state_number=None) -> int:
-        """The state index of a label, or of ``(model name, state number)``."""
-        key = label if state_number is None else (label, int(state_number))
-        try:
-            return self._index[key]
-        except KeyError:
-            raise GaitkitError(f"no state {key!r} in the mapping") from None
-
-    def _x(self, x):
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[-1] != self.nx:
-            raise GaitkitError(f"input has {x.shape[-1]} values, the mapping observes {self.nx}")
-        return x
 
     def map(self, state_index, x):
         """The mapped model of one frame.

@@ -48,7 +48,7 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError
 from gaitkit.hmm.gaussian import marginal
-from gaitkit.synth.mapping import StateMapping, state_gaussian
+from gaitkit.synth.mapping import StateMapping, StateTable, state_gaussian
 
 __all__ = ["FEEDS", "MixtureMapping", "mapping_of_model_set", "state_components"]
 
@@ -84,7 +84,7 @@ def state_components(state) -> list:
     return [(1.0, state_gaussian(state))]
 
 
-class MixtureMapping:
+class MixtureMapping(StateTable):
     """Per-state mixtures of conditional Gaussians of `y_dims` given `x_dims`.
 
     Parameters
@@ -119,6 +119,8 @@ class MixtureMapping:
     identity : bool
         True when every regression is zero (diagonal models).
     """
+
+    state_pdf = staticmethod(state_components)
 
     def __init__(self, states, x_dims, y_dims, *, feed="moment", covariance="diag",
                  diag_precision="variance", labels=None, condition=True, shrinkage=0.0):
@@ -179,31 +181,6 @@ class MixtureMapping:
                 self.log_norms[k] -= 0.5 * (self.nx * np.log(2.0 * np.pi) - log_det_prec)
         # the conditional variances the diagonal moment match needs
         self._cond_var = np.diagonal(c.covariances, axis1=1, axis2=2).copy()   # (C, ny)
-
-    @classmethod
-    def from_model_set(cls, model_set, x_dims, y_dims, **kwargs) -> "MixtureMapping":
-        """A mapping for every emitting state of a model set (numbered as
-        :meth:`StateMapping.from_model_set` numbers them)."""
-        states, labels = [], []
-        for hmm, k, state in model_set.emitting_states():
-            states.append(state_components(state))
-            labels.append((hmm.name, k))
-        kwargs.setdefault("labels", labels)
-        return cls(states, x_dims, y_dims, **kwargs)
-
-    def index(self, label, state_number=None) -> int:
-        """The state index of a label, or of ``(model name, state number)``."""
-        key = label if state_number is None else (label, int(state_number))
-        try:
-            return self._index[key]
-        except KeyError:
-            raise GaitkitError(f"no state {key!r} in the mapping") from None
-
-    def _x(self, x):
-        x = np.asarray(x, dtype=np.float64)
-        if x.shape[-1] != self.nx:
-            raise GaitkitError(f"input has {x.shape[-1]} values, the mapping observes {self.nx}")
-        return x
 
     # -- the posterior --------------------------------------------------------
     def log_posteriors(self, state_index, x) -> np.ndarray:
