@@ -199,6 +199,30 @@ def uniform_segmentation(hmm, segments, *, var_floor, flags=frozenset("mvt"),
     return regularised
 
 
+def _iteration_change(it, new_p, total_p, epsilon):
+    """The change of the average log probability, in single precision as
+    HInit keeps it (None at the first iteration), and the stopping test."""
+    delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
+    return delta, it > 1 and abs(delta) < epsilon
+
+
+def _say_iteration(result, it, new_p, delta, say):
+    """HInit's trace line of iteration `it`; the figures kept in `result`."""
+    result.avg_log_probs.append(new_p)
+    line = f"Iteration {it}: Average LogP ={new_p:12.5f}"
+    if delta is not None:
+        result.changes.append(delta)
+        line += f"  Change ={delta:12.5f}"
+    say(line)
+
+
+def _finish(result, converged, it, say):
+    result.converged = converged
+    result.iterations = it
+    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
+    return result
+
+
 def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-4,
           flags=frozenset("tmvw"), min_segments=3, uniform=True, weight_floor=0.0,
           echo=None, tool="HInit", label=None) -> HInitResult:
@@ -284,25 +308,16 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
             st.trans[states[-1] + 1, e + 1] += 1.0
             st.occurrences += 1
         new_p = float(np.float32(new_p / len(segments)))
-        delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
-        converged = it > 1 and abs(delta) < epsilon
+        delta, converged = _iteration_change(it, new_p, total_p, epsilon)
         if not converged:
             rep = update_model_set(single, acc, flags=flags, min_examples=0,
                                    var_floor=var_floor, renormalise=True, tool=tool)
             result.regularised += rep.regularised
             result.updates += 1
         total_p = new_p
-        result.avg_log_probs.append(new_p)
-        if delta is None:
-            say(f"Iteration {it}: Average LogP ={new_p:12.5f}")
-        else:
-            result.changes.append(delta)
-            say(f"Iteration {it}: Average LogP ={new_p:12.5f}  Change ={delta:12.5f}")
+        _say_iteration(result, it, new_p, delta, say)
         it += 1
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
+    return _finish(result, converged, it, say)
 
 
 # ------------------------------------------------------------ mixture states
@@ -761,24 +776,15 @@ def _hinit_mixtures(hmm, segments, result, *, var_floor, max_iter, epsilon, flag
             _count_transitions(counts, states[a:b])
         _count_frames(counts, frames, states, log_comp, scorer)
         new_p = float(np.float32(new_p / np.float32(len(segments))))
-        delta = None if total_p is None else float(np.float32(new_p) - np.float32(total_p))
-        converged = it > 1 and abs(delta) < epsilon
+        delta, converged = _iteration_change(it, new_p, total_p, epsilon)
         if not converged:
             _update_mixture_model(hmm, counts, flags=flags, var_floor=var_floor,
                                   weight_floor=weight_floor, tool=tool, result=result)
             result.updates += 1
         total_p = new_p
-        result.avg_log_probs.append(new_p)
-        if delta is None:
-            say(f"Iteration {it}: Average LogP ={new_p:12.5f}")
-        else:
-            result.changes.append(delta)
-            say(f"Iteration {it}: Average LogP ={new_p:12.5f}  Change ={delta:12.5f}")
+        _say_iteration(result, it, new_p, delta, say)
         it += 1
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
+    return _finish(result, converged, it, say)
 
 
 # ---------------------------------------------------------------- the tool
