@@ -154,6 +154,14 @@ class StateTable:
             raise GaitkitError(f"input has {x.shape[-1]} values, the mapping observes {self.nx}")
         return x
 
+    def _sequence(self, state_indices, x):
+        """A sequence's state numbers, shape (T,), and its input, shape (T, nx), checked."""
+        s = np.asarray(state_indices, dtype=np.intp)
+        x = self._x(x)
+        if x.ndim != 2 or x.shape[0] != s.shape[0]:
+            raise GaitkitError(f"{s.shape[0]} states for input of shape {x.shape}")
+        return s, x
+
 
 class StateMapping(StateTable):
     """Per-state conditional Gaussians of `y_dims` given `x_dims`.
@@ -301,9 +309,6 @@ class StateMapping(StateTable):
         means : ndarray, shape (T, ny)
         precisions : ndarray, shape (T, ny) or (T, ny, ny)
         """
-        s = np.asarray(state_indices, dtype=np.intp)
-        x = self._x(x)
-        if x.ndim != 2 or x.shape[0] != s.shape[0]:
-            raise GaitkitError(f"{s.shape[0]} states for input of shape {x.shape}")
+        s, x = self._sequence(state_indices, x)
         means = self.offsets[s] + np.einsum("tij,tj->ti", self.regressions[s], x)
         return means, self.precisions[s]

@@ -350,10 +350,7 @@ class MixtureMapping(StateTable):
         weighted_means : ndarray, shape (T, ny)
         precisions : ndarray, shape (T, ny) or (T, ny, ny)
         """
-        s = np.asarray(state_indices, dtype=np.intp)
-        x = self._x(x)
-        if x.ndim != 2 or x.shape[0] != s.shape[0]:
-            raise GaitkitError(f"{s.shape[0]} states for input of shape {x.shape}")
+        s, x = self._sequence(state_indices, x)
         c = self.components
         n = s.shape[0]
         wm = np.empty((n, self.ny))
