@@ -24,7 +24,8 @@ from gaitkit.train.stats import parse_update_flags
 
 __all__ = ["TrainOptions", "PrototypeOptions", "update_flags_switch", "check_out_dir",
            "check_covariances", "PrototypeRun", "start_prototype_run", "load_segments",
-           "model_summary", "flag_words", "say_regularised"]
+           "model_summary", "flag_words", "say_regularised", "record_iteration",
+           "finish_estimation"]
 
 
 def _update_flags(value, tool):
@@ -237,3 +238,16 @@ def record_iteration(result, it, new_p, used, old_p, epsilon, say) -> bool:
     result.n_used = used
     return converged
 
+
+def finish_estimation(result, converged, it, say):
+    """HInit's and HRest's last trace line; `result` gets the verdict and
+    the iteration count.
+
+    Returns
+    -------
+    result
+    """
+    result.converged = converged
+    result.iterations = it
+    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
+    return result

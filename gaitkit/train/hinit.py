@@ -63,8 +63,8 @@ from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm import ModelSet
 from gaitkit.hmm.model import LOG_2PI
 from gaitkit.htk.args import switch
-from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, say_regularised, start_prototype_run, \
+from gaitkit.train.driver import PrototypeOptions, check_covariances, finish_estimation, \
+    flag_words, load_segments, model_summary, say_regularised, start_prototype_run, \
     update_flags_switch
 from gaitkit.train.forward_backward import GaussianScorer, viterbi
 from gaitkit.train.kmeans import flat_cluster
@@ -216,13 +216,6 @@ def _say_iteration(result, it, new_p, delta, say):
     say(line)
 
 
-def _finish(result, converged, it, say):
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
-
-
 def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-4,
           flags=frozenset("tmvw"), min_segments=3, uniform=True, weight_floor=0.0,
           echo=None, tool="HInit", label=None) -> HInitResult:
@@ -317,7 +310,7 @@ def hinit(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         total_p = new_p
         _say_iteration(result, it, new_p, delta, say)
         it += 1
-    return _finish(result, converged, it, say)
+    return finish_estimation(result, converged, it, say)
 
 
 # ------------------------------------------------------------ mixture states
@@ -784,7 +777,7 @@ def _hinit_mixtures(hmm, segments, result, *, var_floor, max_iter, epsilon, flag
         total_p = new_p
         _say_iteration(result, it, new_p, delta, say)
         it += 1
-    return _finish(result, converged, it, say)
+    return finish_estimation(result, converged, it, say)
 
 
 # ---------------------------------------------------------------- the tool

@@ -20,7 +20,7 @@ from gaitkit.hmm import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
 from gaitkit.htk.args import switch
 from gaitkit.htk.mmf import write_mmf
 from gaitkit.train.driver import PrototypeOptions, check_covariances, flag_words, \
-    load_segments, model_summary, record_iteration, say_regularised, start_prototype_run, \
+    load_segments, model_summary, finish_estimation, record_iteration, say_regularised, start_prototype_run, \
     update_flags_switch
 from gaitkit.train.forward_backward import (Composite, FBResult, GaussianScorer,
                                             forward_backward, forward_backward_batch)
@@ -209,10 +209,7 @@ def hrest(model_set, name, segments, *, var_floor=None, max_iter=20, epsilon=1e-
         old_p = new_p
         if converged or it >= max_iter:
             break
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
+    return finish_estimation(result, converged, it, say)
 
 
 # ---------------------------------------------------------------- the tool

@@ -45,7 +45,7 @@ import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.train.covariance import invert_covariance, regularised_message
-from gaitkit.train.driver import record_iteration
+from gaitkit.train.driver import finish_estimation, record_iteration
 from gaitkit.train.hinit import _round_as_htk
 from gaitkit.train.mixture import MINMIX, floor_mixes, htk_log_likelihoods
 
@@ -557,7 +557,4 @@ def rest_mixtures(model_set, name, segments, result, *, var_floor=None, max_iter
         old_p = new_p
         if converged or it >= max_iter:
             break
-    result.converged = converged
-    result.iterations = it
-    say(f"Estimation {'converged' if converged else 'aborted'} at iteration {it}")
-    return result
+    return finish_estimation(result, converged, it, say)
