@@ -216,6 +216,7 @@ def decode_per_take(corpus_dir, model_dir, config):
         ref = [lab for _, _, lab in manifest.take(name).steps]
         c = Scorer(list(manifest.labels)).add(name, ref, [lab.name for lab in steps])
         out[name] = {"steps_ref": len(ref), "steps_rec": len(steps),
+                     "hits": c.hits, "ins": c.ins, "n": c.n,
                      "corr": c.percent_correct(), "acc": c.percent_accuracy(),
                      "longest_run_s": max(lab.end - lab.start for lab in steps)
                      / manifest.frame_rate}
@@ -252,6 +253,14 @@ def experiment_both(args, config):
     return summary
 
 
+def accurate_enough(decoded, percent=90) -> bool:
+    """Whether a take's step %Acc is at least `percent`, from the scorer's
+    integer counts: ``100 (H - I) >= percent N``.  The float %Acc is a
+    float32 ratio (as HResults prints it), so 9 of 10 is 89.99999...
+    and a float test would count it below 90."""
+    return 100 * (decoded["hits"] - decoded["ins"]) >= percent * decoded["n"]
+
+
 def format_per_take(result) -> str:
     """Per test take: rotation error of the defaults, the paper's set-up and the
     ridge baselines, the defaults over ridge-with-history, the decoded steps."""
@@ -274,9 +283,10 @@ def format_per_take(result) -> str:
                      + f"{vals[0] / vals[4]:8.2f} {d['steps_rec']:3d}/{d['steps_ref']:<3d} "
                        f"{d['corr']:6.1f} {d['acc']:6.1f} {d['longest_run_s']:6.2f}")
     lines.append(f"{'mean':34s}" + "".join(f"{rows[c]['rot_deg']:10.2f}" for _, c in cols))
-    acc = [d["acc"] for d in result["decode"].values()]
+    decoded = list(result["decode"].values())
+    acc = [d["acc"] for d in decoded]
     lines.append(f"steps %Acc per take: min {min(acc):.1f}, mean {np.mean(acc):.1f}, "
-                 f"{sum(a >= 90.0 for a in acc)} of {len(acc)} takes at 90 or more; "
+                 f"{sum(map(accurate_enough, decoded))} of {len(acc)} takes at 90 or more; "
                  f"shrinkage chosen by leave-one-take-out: {tuning.get('shrinkage')} "
                  f"(input deltas {tuning.get('input_deltas')}, CV error "
                  f"{tuning.get('error_deg', float('nan')):.2f} deg)")
