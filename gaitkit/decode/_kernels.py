@@ -23,11 +23,13 @@ def _argmax(v):
 
 @_njit
 def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dmax_pred,
-                follow, margin, succ, succ_within, same_inst, onward, behind, dmin_state,
-                dmax_state, out):
+                follow, margin, succ, succ_within, same_inst, onward, behind, early_barred,
+                hold_first, dmin_state, dmax_state, dur0, out):
     # log_b (T, S) per network state; pred, log_trans, within, dmin_pred,
-    # dmax_pred (S, K); succ, succ_within, same_inst, onward, behind (S, S) bool;
-    # dmin_state, dmax_state (S,); out (T,) the decided states.
+    # dmax_pred (S, K); succ, succ_within, same_inst, onward, behind,
+    # early_barred (S, S) bool; hold_first: early_barred applies in the
+    # take's first step too; dmin_state, dmax_state, dur0 (S,); out (T,)
+    # the decided states.
     # OnlineDecoder._best_predecessor (with the step-duration bounds when
     # `bounded`) and _follow (re-synchronising when `follow`), per frame.
     # Returns (-1 or the first frame no state can emit, re-synchronisations).
@@ -35,13 +37,14 @@ def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dm
     K = pred.shape[1]
     delta = log_init + log_b[0]
     new = np.empty(S)
-    dur = np.ones(S, np.int64)
+    dur = dur0.copy()
     new_dur = np.ones(S, np.int64)
     cand = np.empty(K)
     masked = np.empty(K)
     row = np.empty(S)
     ok = np.empty(S, np.bool_)
     decided, decided_dur, resyncs = -1, 0, 0
+    first_step = True
     for t in range(T):
         if t:
             for i in range(S):
@@ -90,10 +93,13 @@ def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dm
                 b = _argmax(row)
             else:
                 long_enough = decided_dur >= dmin_state[j]
+                held = not long_enough and (hold_first or not first_step)
                 for i in range(S):
                     ok[i] = (succ_within[j, i] or long_enough) and succ[j, i]
-                    # nor re-synchronise back inside the step
-                    row[i] = -np.inf if behind[j, i] else delta[i]
+                    # nor re-synchronise back inside the step (nor, with
+                    # resync_hold, out of it before its shortest duration)
+                    barred = early_barred[j, i] if held else behind[j, i]
+                    row[i] = -np.inf if barred else delta[i]
                 b = _argmax(row)
             for i in range(S):
                 row[i] = delta[i] if ok[i] else -np.inf
@@ -102,8 +108,15 @@ def viterbi_run(log_init, log_b, pred, log_trans, bounded, within, dmin_pred, dm
             if not ok[local] or delta[b] - delta[local] > margin:
                 nxt = b
                 resyncs += 1
-        # a re-synchronisation forward inside the step keeps its count
-        decided_dur = decided_dur + 1 if j >= 0 and onward[j, nxt] else 1
+        # a re-synchronisation forward inside the step keeps its count; the
+        # first decision counts the frames its entry has spent in the step
+        if j < 0:
+            decided_dur = dur0[nxt]
+        elif onward[j, nxt]:
+            decided_dur += 1
+        else:
+            decided_dur = 1
+            first_step = False
         decided = nxt
         out[t] = nxt
     return -1, resyncs
@@ -116,5 +129,5 @@ def warm_up():
     ione = np.zeros((1, 1), np.int64)
     bone = np.ones((1, 1), np.bool_)
     viterbi_run(np.zeros(1), np.zeros((2, 1)), ione, one, True, bone, ione + 1, ione + 9,
-                True, 1.0, bone, bone, bone, bone, ~bone, np.ones(1, np.int64),
-                np.ones(1, np.int64) * 9, np.empty(2, np.int64))
+                True, 1.0, bone, bone, bone, bone, ~bone, ~bone, True, np.ones(1, np.int64),
+                np.ones(1, np.int64) * 9, np.ones(1, np.int64), np.empty(2, np.int64))

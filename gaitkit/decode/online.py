@@ -53,9 +53,11 @@ from gaitkit.decode.network import WITHIN, RecognitionNetwork
 from gaitkit.decode.viterbi import StateScorer, mixture_log_sum
 from gaitkit.errors import GaitkitError
 
-__all__ = ["OnlineDecoder", "FrameDecision", "STRATEGIES"]
+__all__ = ["OnlineDecoder", "FrameDecision", "STRATEGIES", "ENTRIES", "HOLDS"]
 
 STRATEGIES = ("viterbi", "filter", "fixed-lag")
+ENTRIES = ("first", "occupancy")
+HOLDS = ("off", "after-first", "on")
 
 
 class FrameDecision(NamedTuple):
@@ -103,7 +105,9 @@ class _FrameScorer:
         self.simple = len(scorer.streams) == 1
         self.scorer = scorer
         if self.simple:
-            cols, bank, _, log_w, sweights, single = scorer.streams[0]
+            cols, bank, comp_pdf, log_w, sweights, single = scorer.streams[0]
+            self.comp_pdf = comp_pdf
+            self.comp_weight = np.exp(log_w) if not single else np.ones(len(comp_pdf))
             self.log_w = None if single else log_w
             self.table = scorer._mix_index[0]
             self.sweights = sweights
@@ -131,6 +135,44 @@ class _FrameScorer:
             out = -0.5 * (self.inv_var @ (x * x) - self.mu_w2 @ x + self.const)
         if self.log_w is not None:
             out = mixture_log_sum((out + self.log_w)[None], self.table)[0]
+        if self.weighted:
+            out *= self.sweights
+        return out
+
+    def covariances(self):
+        """Every component's covariance over the observed dimensions: shape
+        (U, n, n) for full covariances, (U, n) for diagonal ones."""
+        if self.full:
+            prec = np.matmul(self.chol, np.swapaxes(self.chol, 1, 2))
+            return np.linalg.inv(prec)
+        return 1.0 / self.inv_var
+
+    def widened(self, extra_var):
+        """``(chol_prec, gconsts)`` (full) or ``(inv_var, const)`` (diagonal)
+        of every component with `extra_var` added to its variances,
+        shape (n,): the factors :meth:`many_with` scores with."""
+        cov = self.covariances()
+        n = self.n_dims
+        if self.full:
+            cov = cov + np.diag(extra_var)[None]
+            prec = np.linalg.inv(cov)
+            chol = np.linalg.cholesky(prec)
+            logdet = np.linalg.slogdet(cov)[1]
+            return chol, n * np.log(2.0 * np.pi) + logdet
+        var = cov + extra_var[None]
+        return 1.0 / var, n * np.log(2.0 * np.pi) + np.log(var).sum(axis=1)
+
+    def many_with(self, x, factors):
+        """:meth:`many` with the components' factors `factors` (:meth:`widened`)."""
+        a, g = factors
+        if self.full:
+            z = np.matmul(x[None, :, :] - self.means[:, None, :], a)
+            out = -0.5 * (np.einsum("utm,utm->tu", z, z) + g)
+        else:
+            d = x[:, None, :] - self.means[None]
+            out = -0.5 * (np.einsum("tun,un->tu", d * d, a) + g)
+        if self.log_w is not None:
+            out = mixture_log_sum(out + self.log_w, self.table)
         if self.weighted:
             out *= self.sweights
         return out
@@ -182,6 +224,42 @@ class OnlineDecoder:
         None decides the best partial path's state at every frame, the
         paper's decision, which flips between near-equal hypotheses.
         :attr:`resyncs` counts the re-synchronisations since the reset.
+    entry : {"first", "occupancy"}
+        Where the stream may start.  ``"first"``: at the first emitting
+        state of a model the network starts with (HVite's entry, right
+        for a take cut at a step boundary).  ``"occupancy"``: in any
+        emitting state, with the share of the stream's frames the models
+        expect it to hold (its expected duration ``1 / (1 - a_ii)`` over
+        the sum of all the network's states'), as a live stream starts
+        anywhere inside a step; with `durations` a path entering there
+        counts the frames the model expects before that state as already
+        spent in the step (so the first step is neither lengthened nor
+        held past its bounds), and so does the decision path.  Every frame
+        is still decided at that frame.
+    resync_hold : {"off", "after-first", "on"}
+        With `resync` and `durations`: whether a re-synchronisation, too,
+        may not leave the decided step before its shortest duration (it
+        may still jump forward inside it), as a transition may not.
+        Without it the decision path can go A -> B -> A in fewer frames
+        than any step lasts, which counts two inserted steps.
+        ``"after-first"`` holds every step but the take's first, whose
+        start the decoder has guessed from its first frame.
+    offset_prior : array-like, shape (n_dims,), frames, optional
+        For an input whose offset is calibrated causally (the running mean
+        of its first `offset_window` frames against the training mean,
+        weighted ``n / (n + n0)``, n0 the prior): n0 per observed
+        dimension, ``inf`` for a dimension with no offset (a difference
+        of frames).  Each frame is then scored with the remaining
+        uncertainty of the offset added to the variances: after n frames
+        its posterior variance ``G n0 / ((n0 + 1) (n + n0))``, G the
+        dimension's variance under the models (their states' Gaussians
+        weighted by their expected share of the frames), of which
+        ``G / (n0 + 1)`` is the variance of the offset across takes.  The
+        first frames, whose offset is barely known, then weigh their
+        statics less; from frame `offset_window` on the widening is
+        constant.  No delay: frame t is still scored and decided at t.
+    offset_window : int
+        Frames the offset estimate averages over (default 60: 2 s at 30 fps).
 
     Examples
     --------
@@ -191,7 +269,8 @@ class OnlineDecoder:
     >>> tail = dec.flush()               # the last `lag` decisions
     """
     def __init__(self, network: RecognitionNetwork, dims=None, strategy: str = "viterbi",
-                 lag: int = 0, durations=None, resync=None):
+                 lag: int = 0, durations=None, resync=None, entry: str = "first",
+                 resync_hold: str = "off", offset_prior=None, offset_window: int = 60):
         if strategy not in STRATEGIES:
             raise GaitkitError(f"unknown decoding strategy {strategy!r} "
                                f"(choose from {', '.join(STRATEGIES)})")
@@ -210,12 +289,27 @@ class OnlineDecoder:
                                                 dims=dims))
         self.dims = self._scorer.dims
         self.n_dims = self._scorer.n_dims
+        self._offset_var = self._offset_schedule(offset_prior, offset_window)
+        self._offset_tail = None if self._offset_var is None else \
+            self._scorer.widened(self._offset_var[-1])
         # transition structure, once
         self._pred = net.pred
         self._log_trans = net.log_trans
         self._trans_sum = np.exp(net.log_trans_sum)              # (S, K) linear
-        self._log_init = net.log_init
-        self._init_sum = np.exp(net.log_init_sum - np.max(net.log_init_sum))
+        if entry not in ENTRIES:
+            raise GaitkitError(f"unknown decoder entry {entry!r} (choose from "
+                               f"{', '.join(ENTRIES)})")
+        self.entry = entry
+        self._dur0 = np.ones(S, dtype=np.intp)         # frames spent in the step at entry
+        if entry == "first":
+            self._log_init = net.log_init
+            self._init_sum = np.exp(net.log_init_sum - np.max(net.log_init_sum))
+        else:
+            share, before = self._occupancy()
+            self._log_init = np.log(share)
+            self._init_sum = share
+            if durations is not None:
+                self._dur0 = 1 + np.floor(before).astype(np.intp)
         self._log_final = net.log_final
         self._rows = np.arange(S)
         self._state_pdf = net.state_pdf
@@ -232,6 +326,10 @@ class OnlineDecoder:
         if resync is not None and strategy != "viterbi":
             raise GaitkitError(f"resync applies to the 'viterbi' strategy, not {strategy!r}")
         self.resync = None if resync is None else float(resync)
+        if resync_hold not in HOLDS:
+            raise GaitkitError(f"unknown resync_hold {resync_hold!r} (choose from "
+                               f"{', '.join(HOLDS)})")
+        self.resync_hold = resync_hold
         self._resync_margin = None if resync is None else self.resync * self._scorer.n_dims
         # the decision path: from a decided state, the states it may go to
         # next (itself and its successors), and whether that stays in the step
@@ -252,7 +350,13 @@ class OnlineDecoder:
             for name, (d_min, d_max) in self.durations.items():
                 self._dmin_state[net.state_model == name] = d_min
                 self._dmax_state[net.state_model == name] = d_max
+        # an entry never counts the step as long as its longest already
+        np.minimum(self._dur0, np.maximum(self._dmax_state - 1, 1), out=self._dur0)
         self._allowed_next = np.empty(S, dtype=bool)
+        # a re-synchronisation before the step's shortest duration: only
+        # forward inside it (resync_hold), else anywhere but back inside it
+        self._early_barred = ~self._onward if resync_hold != "off" else self._behind
+        self._hold_first = resync_hold == "on"
         # state, preallocated
         R = lag + 1
         self._ring = R
@@ -269,6 +373,76 @@ class OnlineDecoder:
         self._csum = np.empty(net.pred.shape)
         self._dur = np.ones(S, dtype=np.intp)
         self.reset()
+
+    def _offset_schedule(self, offset_prior, offset_window):
+        """The variances added to the observed dimensions at frames 0 ..
+        `offset_window` - 1, shape (offset_window, n_dims), or None (see
+        the class doc)."""
+        if offset_prior is None:
+            return None
+        if not self._scorer.simple:
+            raise GaitkitError("offset_prior needs models of one stream")
+        prior = np.asarray(offset_prior, dtype=np.float64)
+        if prior.shape != (self.n_dims,) or np.isnan(prior).any() or (prior < 0).any():
+            raise GaitkitError(f"offset_prior must be {self.n_dims} frame counts >= 0 (inf: no "
+                               f"offset), one per observed dimension; got shape {prior.shape}")
+        window = int(offset_window)
+        if window < 1:
+            raise GaitkitError(f"offset_window must be at least 1 frame, got {offset_window!r}")
+        n = np.arange(1, window + 1, dtype=np.float64)[:, None]
+        across = self._model_variance() / (prior + 1.0)          # 0 where prior is inf
+        with np.errstate(invalid="ignore"):
+            var = np.where(np.isinf(prior), 0.0, across * prior / (n + prior))
+        return var
+
+    def _model_variance(self):
+        """Each observed dimension's variance under the models, shape
+        (n_dims,): the mixture of every state's components, each state
+        weighted by its expected share of the frames (:meth:`_occupancy`)."""
+        sc = self._scorer
+        share, _ = self._occupancy()
+        pdf_share = np.bincount(self.network.state_pdf, weights=share, minlength=sc.n_pdfs)
+        w = pdf_share[sc.comp_pdf] * sc.comp_weight
+        w = w / w.sum()
+        cov = sc.covariances()
+        var = np.diagonal(cov, axis1=1, axis2=2) if sc.full else cov
+        mean = w @ sc.means
+        return w @ (var + sc.means ** 2) - mean ** 2
+
+    def _log_b(self, x, t0):
+        """``log b`` per distinct state of the observed frames `x` (T, n_dims)
+        that are frames ``t0 .. t0 + T - 1`` of the stream, shape (T, n_pdfs)."""
+        if self._offset_var is None:
+            return self._scorer.many(x)
+        sc = self._scorer
+        out = np.empty((x.shape[0], sc.n_pdfs))
+        head = max(0, min(x.shape[0], self._offset_var.shape[0] - 1 - t0))
+        for k in range(head):
+            out[k] = sc.many_with(x[k:k + 1], sc.widened(self._offset_var[t0 + k]))[0]
+        if head < x.shape[0]:
+            out[head:] = sc.many_with(x[head:], self._offset_tail)
+        return out
+
+    def _occupancy(self):
+        """Per network state: its share of the frames of an endless stream
+        and the frames its model expects before it, shapes (S,), (S,).
+
+        A state's expected duration is ``1 / (1 - a_ii)`` frames (its
+        self-loop ``a_ii``); in an endless walk every model instance is
+        visited as often as the others, so a state's share of the frames
+        is its expected duration over the sum of all the network's.
+        """
+        net = self.network
+        num = np.asarray(net.state_num)
+        expected = np.empty(net.n_states)
+        before = np.empty(net.n_states)
+        for j in range(net.n_states):
+            a = np.diag(np.asarray(net.model_set[str(net.state_model[j])].trans_mat,
+                                   dtype=np.float64))[1:-1]
+            d = 1.0 / np.maximum(1.0 - a, 1e-6)
+            expected[j] = d[num[j] - 2]
+            before[j] = d[:num[j] - 2].sum()
+        return expected / expected.sum(), before
 
     def _duration_bounds(self, durations):
         """Per-predecessor step-duration bounds of `durations` (see the class doc)."""
@@ -329,12 +503,15 @@ class OnlineDecoder:
                 # and a re-synchronisation may not restart it either
                 best = int(np.where(self._same_inst[j], -np.inf, delta).argmax())
             else:
-                np.logical_or(self._succ_within[j], self._decided_dur >= self._dmin_state[j],
-                              out=ok)
+                long_enough = self._decided_dur >= self._dmin_state[j]
+                np.logical_or(self._succ_within[j], long_enough, out=ok)
                 # nor re-synchronise back inside the step: that would restart
                 # the model with no other step between (in an alternating
-                # network, an inserted step and a deleted one)
-                best = int(np.where(self._behind[j], -np.inf, delta).argmax())
+                # network, an inserted step and a deleted one); with
+                # resync_hold, nor out of a step shorter than its shortest
+                held = not long_enough and (self._hold_first or not self._first_step)
+                barred = self._early_barred[j] if held else self._behind[j]
+                best = int(np.where(barred, -np.inf, delta).argmax())
             ok &= self._succ[j]
             local = int(np.where(ok, delta, -np.inf).argmax())
             nxt = local
@@ -343,7 +520,13 @@ class OnlineDecoder:
                 self.resyncs += 1
         # a re-synchronisation forward inside the step does not restart its
         # count: the step still ends at its longest duration
-        self._decided_dur = self._decided_dur + 1 if j >= 0 and self._onward[j, nxt] else 1
+        if j < 0:
+            self._decided_dur = int(self._dur0[nxt])
+        elif self._onward[j, nxt]:
+            self._decided_dur += 1
+        else:
+            self._decided_dur = 1
+            self._first_step = False
         self._decided = nxt
         return nxt
 
@@ -403,9 +586,10 @@ class OnlineDecoder:
     def reset(self):
         """Forget the stream: the next frame is frame 0 again."""
         self.t = 0
-        self._dur.fill(1)
+        self._dur[:] = self._dur0
         self._decided = -1                 # the decision path's state and its
         self._decided_dur = 0              # frames in the decided step so far
+        self._first_step = True            # the decided step is the take's first
         self.resyncs = 0
         self._delta.fill(-np.inf)
         self._post.fill(0.0)
@@ -447,7 +631,10 @@ class OnlineDecoder:
         x = np.asarray(frame, dtype=np.float64)
         if x.ndim != 1:
             raise GaitkitError(f"push takes one frame (a vector), got shape {x.shape}")
-        return self._advance(self._scorer(self._observed(x))[self._state_pdf])
+        x = self._observed(x)
+        if self._offset_var is not None:
+            return self._advance(self._log_b(x[None], self.t)[0][self._state_pdf])
+        return self._advance(self._scorer(x)[self._state_pdf])
 
     def _observed(self, x):
         if x.shape[-1] != self.n_dims:
@@ -477,7 +664,7 @@ class OnlineDecoder:
         x = np.asarray(frames, dtype=np.float64)
         if x.ndim != 2:
             raise GaitkitError(f"push_many takes frames of shape (T, n), got {x.shape}")
-        log_b = self._scorer.many(self._observed(x))[:, self._state_pdf]
+        log_b = self._log_b(self._observed(x), self.t)[:, self._state_pdf]
         out = []
         for row in log_b:
             d = self._advance(row)
@@ -510,7 +697,7 @@ class OnlineDecoder:
         x = np.asarray(frames, dtype=np.float64)
         if x.ndim != 2:
             raise GaitkitError(f"viterbi_states takes frames of shape (T, n), got {x.shape}")
-        log_b = self._scorer.many(self._observed(x))[:, self._state_pdf]
+        log_b = self._log_b(self._observed(x), 0)[:, self._state_pdf]
         self.reset()
         out = np.empty(log_b.shape[0], dtype=np.intp)
         if not out.size:
@@ -555,7 +742,9 @@ class OnlineDecoder:
             self.resync is not None,
             self._resync_margin if self.resync is not None else 0.0,
             self._succ, self._succ_within, self._same_inst, self._onward, self._behind,
-            self._dmin_state.astype(np.int64), self._dmax_state.astype(np.int64), out)
+            np.ascontiguousarray(self._early_barred), self._hold_first,
+            self._dmin_state.astype(np.int64),
+            self._dmax_state.astype(np.int64), self._dur0.astype(np.int64), out)
         if bad >= 0:
             raise GaitkitError(f"frame {bad}: no state of the network can emit it "
                                f"(all partial paths are impossible)")

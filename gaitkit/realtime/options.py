@@ -266,6 +266,20 @@ class ReconstructorOptions:
     calibration_seconds: float = _setting(
         2.0, "Seconds the calibration averages over.", low=0.05, high=600.0, units="s",
         toml=("synthesis", "calibration_seconds"))
+    decoder_entry: str = _setting(
+        "first", "Where the decoder may start a take: first (the first state of a step "
+        "model) or occupancy (any state, weighted by the share of the frames the models "
+        "expect it to hold, as a take starts anywhere inside a step).",
+        choices=("first", "occupancy"), toml=("decode", "entry"))
+    resync_hold: str = _setting(
+        "off", "Whether a re-synchronisation, too, may not leave the decided step before its "
+        "shortest duration, as a transition may not (viterbi, with step_bounds): off, on, "
+        "or after-first (every step but the take's first, whose start is a guess).",
+        choices=("off", "after-first", "on"), toml=("decode", "resync_hold"))
+    offset_variance: bool = _setting(
+        False, "Score the decoder's phase input with the uncertainty of its calibration "
+        "offset added to the statics' variances (large over the first frames, when the "
+        "offset is barely known; no delay).", toml=("decode", "offset_variance"))
 
     def __post_init__(self):
         for name, setting in SETTINGS.items():

@@ -329,6 +329,16 @@ def expected_duration_bounds(model_set, names, factor=3.0) -> dict:
     return out
 
 
+def phase_prior_frames(tuning, n_dims, frame_rate) -> np.ndarray:
+    """The decoder calibration's prior n0 per input static, frames: the
+    model folder's (:func:`calibration_prior`, recorded in its tuning),
+    else :data:`PHASE_CALIBRATION_PRIOR_SECONDS` for every dimension."""
+    prior = tuning.get("calibration_prior_frames")
+    if prior is None or len(prior) != n_dims:
+        return np.full(n_dims, PHASE_CALIBRATION_PRIOR_SECONDS * frame_rate)
+    return np.asarray(prior, dtype=np.float64)
+
+
 def phase_features(statics) -> np.ndarray:
     """The decoder's observation of a take: statics and their causal first
     differences (``x_t - x_(t-1)``, 0 at the first frame), shape (T, 2n).
@@ -432,8 +442,17 @@ class Reconstructor:
         dec_dims = stacked_dims(in_static, n_static, 2) if self._phase and n_windows >= 2 \
             else x_dims
         self._phase = self._phase and n_windows >= 2
-        self.decoder = OnlineDecoder(net, dims=dec_dims, strategy=strategy, lag=lag,
-                                     durations=bounds, resync=resync)
+        offset_prior = None
+        if o.offset_variance and self._phase and decoder_input == "phase" \
+                and calibration == "none" and train_mean is not None:
+            # the phase calibration's offset (see below) is uncertain over
+            # the first frames; the differences carry no offset
+            offset_prior = np.r_[phase_prior_frames(tuning, in_static.size, self.frame_rate),
+                                 np.full(in_static.size, np.inf)]
+        self.decoder = OnlineDecoder(
+            net, dims=dec_dims, strategy=strategy, lag=lag, durations=bounds, resync=resync,
+            entry=o.decoder_entry, resync_hold=o.resync_hold, offset_prior=offset_prior,
+            offset_window=max(1, int(round(PHASE_CALIBRATION_SECONDS * self.frame_rate))))
         # mapping, once per state and mask (mixture states: a mixture of
         # regressions, unless mixture_mapping is heaviest)
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
@@ -464,9 +483,7 @@ class Reconstructor:
             raise UsageError("a calibration needs the training data's mean "
                              "(train_stats.json in the model folder)")
         self._train_mean = train_mean
-        prior = tuning.get("calibration_prior_frames")
-        if prior is None or len(prior) != in_static.size:
-            prior = PHASE_CALIBRATION_PRIOR_SECONDS * self.frame_rate
+        prior = phase_prior_frames(tuning, in_static.size, self.frame_rate)
         if calibration != "none":
             # a calibration asked for (a performer unlike the training
             # takes'): the decoder's input is calibrated the same way

@@ -48,13 +48,24 @@ def _numpy_states(decoder, x, monkeypatch):
 
 OPTIONS = [{}, {"durations": {"L": (8, 14), "R": (8, 14)}},
            {"durations": {"L": (8, 14), "R": (8, 14)}, "resync": 0.5},
-           {"resync": 0.2}, {"durations": {"L": (3, 30)}, "resync": 0.0}]
+           {"resync": 0.2}, {"durations": {"L": (3, 30)}, "resync": 0.0},
+           {"durations": {"L": (8, 14), "R": (8, 14)}, "resync": 0.5, "resync_hold": "on"},
+           {"durations": {"L": (8, 14), "R": (8, 14)}, "resync": 0.5, "entry": "occupancy"},
+           {"entry": "occupancy"},
+           {"durations": {"L": (8, 14), "R": (8, 14)}, "resync": 0.5, "entry": "occupancy",
+            "resync_hold": "after-first"},
+           {"durations": {"L": (8, 14), "R": (8, 14)}, "resync": 0.5,
+            "resync_hold": "after-first", "offset_prior": [3.0, np.inf], "offset_window": 20}]
 
 
 @needs_numba
 @pytest.mark.parametrize("network", ["alternating", "free-loop"])
 @pytest.mark.parametrize("options", OPTIONS, ids=["plain", "bounds", "bounds+resync",
-                                                  "resync", "one-bound+resync0"])
+                                                  "resync", "one-bound+resync0",
+                                                  "bounds+resync+hold",
+                                                  "bounds+resync+occupancy", "occupancy",
+                                                  "bounds+resync+occupancy+hold",
+                                                  "bounds+resync+hold1+offset"])
 def test_compiled_decisions_are_the_numpy_and_pushed_ones(network, options, monkeypatch):
     rng = np.random.default_rng(3)                       # seed 3, said so
     ms = _model_set(rng)
@@ -77,13 +88,15 @@ def test_compiled_decisions_are_the_numpy_and_pushed_ones(network, options, monk
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n_states=st.integers(1, 4),
        n_frames=st.integers(1, 80), d_min=st.integers(1, 6), extra=st.integers(0, 10),
-       resync=st.sampled_from([None, 0.0, 0.3, 2.0]))
-def test_compiled_decisions_on_random_networks(seed, n_states, n_frames, d_min, extra, resync):
+       resync=st.sampled_from([None, 0.0, 0.3, 2.0]),
+       entry=st.sampled_from(["first", "occupancy"]), hold=st.sampled_from(["off", "after-first", "on"]))
+def test_compiled_decisions_on_random_networks(seed, n_states, n_frames, d_min, extra, resync,
+                                               entry, hold):
     rng = np.random.default_rng(seed)
     ms = _model_set(rng, n_states)
     net = alternating(ms, ["L", "R"])
     bounds = {"L": (d_min, d_min + extra), "R": (d_min, d_min + extra)}
-    dec = OnlineDecoder(net, durations=bounds, resync=resync)
+    dec = OnlineDecoder(net, durations=bounds, resync=resync, entry=entry, resync_hold=hold)
     x = _take(rng, n_frames)
     fast = dec.viterbi_states(x)
     dec.reset()
