@@ -141,24 +141,33 @@ class _FrameScorer:
 
     def covariances(self):
         """Every component's covariance over the observed dimensions: shape
-        (U, n, n) for full covariances, (U, n) for diagonal ones."""
-        if self.full:
-            prec = np.matmul(self.chol, np.swapaxes(self.chol, 1, 2))
-            return np.linalg.inv(prec)
-        return 1.0 / self.inv_var
+        (U, n, n) for full covariances, (U, n) for diagonal ones (computed
+        once, read-only)."""
+        cov = getattr(self, "_cov", None)
+        if cov is None:
+            if self.full:
+                prec = np.matmul(self.chol, np.swapaxes(self.chol, 1, 2))
+                cov = np.linalg.inv(prec)
+                cov = 0.5 * (cov + np.swapaxes(cov, 1, 2))
+            else:
+                cov = 1.0 / self.inv_var
+            cov.flags.writeable = False
+            self._cov = cov
+        return cov
 
     def widened(self, extra_var):
-        """``(chol_prec, gconsts)`` (full) or ``(inv_var, const)`` (diagonal)
-        of every component with `extra_var` added to its variances,
-        shape (n,): the factors :meth:`many_with` scores with."""
+        """``(A, gconsts)`` (full: ``A A^T`` the precision) or ``(inv_var,
+        gconsts)`` (diagonal) of every component with `extra_var`, shape
+        (n,), added to its variances: the factors :meth:`many_with` scores
+        with.  Full: one Cholesky factorisation ``L L^T`` of each widened
+        covariance, ``A = L^-T``."""
         cov = self.covariances()
         n = self.n_dims
         if self.full:
-            cov = cov + np.diag(extra_var)[None]
-            prec = np.linalg.inv(cov)
-            chol = np.linalg.cholesky(prec)
-            logdet = np.linalg.slogdet(cov)[1]
-            return chol, n * np.log(2.0 * np.pi) + logdet
+            chol = np.linalg.cholesky(cov + np.diag(extra_var)[None])
+            a = np.swapaxes(np.linalg.inv(chol), 1, 2)
+            logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+            return a, n * np.log(2.0 * np.pi) + logdet
         var = cov + extra_var[None]
         return 1.0 / var, n * np.log(2.0 * np.pi) + np.log(var).sum(axis=1)
 
