@@ -2,13 +2,21 @@
 offset (``offset_prior``): the widening schedule, the widened scorer, and
 a worked example where the statics of the first frame mislead and their
 widening lets the difference dimension decide."""
+import sys
+import warnings
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from gaitkit.decode.network import alternating
 from gaitkit.decode.online import OnlineDecoder
-from gaitkit.errors import GaitkitError
+from gaitkit.errors import GaitkitError, GaitkitWarning
 from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, Options, State, Stream
+from gaitkit.realtime.reconstructor import Reconstructor, load_model_dir
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipe"))
+from tiny_recipe import tiny_recipe_fixture  # noqa: E402
 
 
 def _model_set(full=False):
@@ -18,11 +26,12 @@ def _model_set(full=False):
     hmms = {}
     for name, sign in (("L", 1.0), ("R", -1.0)):
         mean = np.array([sign, 0.5 * sign])
-        if full:
-            g = lambda: Gaussian.from_covariance(mean, np.array([[0.05, 0.01], [0.01, 0.05]]))
-        else:
-            g = lambda: Gaussian.diagonal(mean, np.array([0.05, 0.05]))
-        states = [State([Stream([Mixture(1.0, g())])]) for _ in range(3)]
+
+        def gaussian():
+            if full:
+                return Gaussian.from_covariance(mean, np.array([[0.05, 0.01], [0.01, 0.05]]))
+            return Gaussian.diagonal(mean, np.array([0.05, 0.05]))
+        states = [State([Stream([Mixture(1.0, gaussian())])]) for _ in range(3)]
         trans = np.zeros((5, 5))
         trans[0, 1] = 1.0
         for i in range(1, 4):
@@ -100,3 +109,23 @@ def test_bad_offset_options_are_errors():
         OnlineDecoder(net, offset_prior=[-1.0, 1.0])
     with pytest.raises(GaitkitError, match="offset_window must be at least 1 frame"):
         OnlineDecoder(net, offset_prior=[1.0, 1.0], offset_window=0)
+
+
+# ------------------------------------------------------- the reconstructor
+def test_the_reconstructor_widens_its_phase_input_only(tmp_path_factory):
+    # the tiny synthetic recipe of tests/recipe: the decoder's statics get
+    # the calibration's prior, its differences none; phase-raw (no
+    # calibration) and offset_variance off score as before
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GaitkitWarning)
+        tiny = tiny_recipe_fixture(tmp_path_factory)
+    model_set, manifest, stats = load_model_dir(tiny.models)
+    rec = Reconstructor(model_set, manifest, train_mean=stats.mean)
+    n = manifest.input_static.size
+    var = rec.decoder._offset_var
+    assert var.shape == (int(round(2.0 * manifest.frame_rate)), 2 * n)
+    assert np.all(var[:, :n] > 0) and np.all(var[:, n:] == 0)
+    assert np.all(np.diff(var[:, :n], axis=0) < 0)          # the offset becomes known
+    for options in ({"offset_variance": False}, {"decoder_input": "phase-raw"}):
+        assert Reconstructor(model_set, manifest, train_mean=stats.mean,
+                             **options).decoder._offset_var is None
