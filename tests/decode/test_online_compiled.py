@@ -89,7 +89,8 @@ def test_compiled_decisions_are_the_numpy_and_pushed_ones(network, options, monk
 @given(seed=st.integers(0, 2**31 - 1), n_states=st.integers(1, 4),
        n_frames=st.integers(1, 80), d_min=st.integers(1, 6), extra=st.integers(0, 10),
        resync=st.sampled_from([None, 0.0, 0.3, 2.0]),
-       entry=st.sampled_from(["first", "occupancy"]), hold=st.sampled_from(["off", "after-first", "on"]))
+       entry=st.sampled_from(["first", "occupancy"]),
+       hold=st.sampled_from(["off", "after-first", "on"]))
 def test_compiled_decisions_on_random_networks(seed, n_states, n_frames, d_min, extra, resync,
                                                entry, hold):
     rng = np.random.default_rng(seed)
