@@ -34,7 +34,14 @@ Two optional means of recovery (the reconstructor's defaults): step
 duration bounds on the partial paths (``durations``), and a decision path
 that moves only along the network and re-synchronises on the best state
 when that is ahead by a margin (``resync``); with both, no decision stays
-on one model longer than its longest step.
+on one model longer than its longest step.  Three more options shape the
+start of a stream and the re-synchronisation: ``resync_hold`` (a
+re-synchronisation, too, leaves a step no sooner than its shortest
+duration), ``entry="occupancy"`` (start in any state, by its expected
+share of the frames) and ``offset_prior`` (score the frames with the
+uncertainty of a causal calibration offset added to their variances;
+over the first ``offset_window`` frames each push then factorises the
+widened covariances, one Cholesky factor per Gaussian).
 
 Every decision also reports the normalised log likelihood of the observed
 dimensions and the progress (0 to 1) through the current model, the
