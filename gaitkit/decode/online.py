@@ -35,9 +35,9 @@ duration bounds on the partial paths (``durations``), and a decision path
 that moves only along the network and re-synchronises on the best state
 when that is ahead by a margin (``resync``); with both, no decision stays
 on one model longer than its longest step.  Three more options shape the
-start of a stream and the re-synchronisation: ``resync_hold`` (a
-re-synchronisation, too, leaves a step no sooner than its shortest
-duration), ``entry="occupancy"`` (start in any state, by its expected
+start of a stream and the re-synchronisation: ``resync_hold`` (before
+a step's shortest duration a re-synchronisation may only go on inside it
+or to the start of the next step), ``entry="occupancy"`` (start in any state, by its expected
 share of the frames) and ``offset_prior`` (score the frames with the
 uncertainty of a causal calibration offset added to their variances;
 over the first ``offset_window`` frames each push then factorises the
@@ -253,13 +253,15 @@ class OnlineDecoder:
         held past its bounds), and so does the decision path.  Every frame
         is still decided at that frame.
     resync_hold : {"off", "after-first", "on"}
-        With `resync` and `durations`: whether a re-synchronisation, too,
-        may not leave the decided step before its shortest duration (it
-        may still jump forward inside it), as a transition may not.
-        Without it the decision path can go A -> B -> A in fewer frames
-        than any step lasts, which counts two inserted steps.
-        ``"after-first"`` holds every step but the take's first, whose
-        start the decoder has guessed from its first frame.
+        With `resync` and `durations`: whether a re-synchronisation before
+        the decided step's shortest duration may go only forward inside
+        the step or to the first state of another step (the next step
+        starts now), not into the middle of another step.  Without it the
+        decision path can go A -> B -> back into A in fewer frames than
+        any step lasts, which counts two inserted steps; with it a
+        decision path out of phase can still catch the next step as it
+        starts.  ``"after-first"`` holds every step but the take's first,
+        whose start the decoder has guessed from its first frame.
     offset_prior : array-like, shape (n_dims,), frames, optional
         For an input whose offset is calibrated causally (the running mean
         of its first `offset_window` frames against the training mean,
@@ -370,8 +372,13 @@ class OnlineDecoder:
         np.minimum(self._dur0, np.maximum(self._dmax_state - 1, 1), out=self._dur0)
         self._allowed_next = np.empty(S, dtype=bool)
         # a re-synchronisation before the step's shortest duration: only
-        # forward inside it (resync_hold), else anywhere but back inside it
-        self._early_barred = ~self._onward if resync_hold != "off" else self._behind
+        # forward inside it or to the start of another step (resync_hold),
+        # else anywhere but back inside it
+        within = np.asarray(net.boundary == WITHIN)
+        entry_state = (np.isfinite(net.log_trans) & ~within).any(axis=1)
+        new_step = entry_state[None, :] & ~self._same_inst
+        self._early_barred = ~self._onward & ~new_step if resync_hold != "off" \
+            else self._behind
         self._hold_first = resync_hold == "on"
         # state, preallocated
         R = lag + 1

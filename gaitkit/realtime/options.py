@@ -272,9 +272,10 @@ class ReconstructorOptions:
         "expect it to hold, as a take starts anywhere inside a step).",
         choices=("first", "occupancy"), toml=("decode", "entry"))
     resync_hold: str = _setting(
-        "after-first", "Whether a re-synchronisation, too, may not leave the decided step "
-        "before its shortest duration, as a transition may not (viterbi, with step_bounds): "
-        "off, on, or after-first (every step but the take's first, whose start is a guess).",
+        "after-first", "Whether a re-synchronisation before the decided step's shortest "
+        "duration may only go on inside it or to the start of the next step, not into the "
+        "middle of another (viterbi, with step_bounds): off, on, or after-first (every step "
+        "but the take's first, whose start is a guess).",
         choices=("off", "after-first", "on"), toml=("decode", "resync_hold"))
     offset_variance: bool = _setting(
         True, "Score the decoder's phase input with the uncertainty of its calibration "

@@ -5,8 +5,8 @@ Worked examples on the graded step models of test_online_recovery (L's
 states at +1, +4, +7, R's at -1, -4, -7, variance 0.05, self-loops 0.8:
 every state expects 5 frames), and hypothesis properties: one decision
 per frame and at that frame, decided steps that alternate L R L ..., no
-step longer than its longest, and with ``resync_hold`` none but the last
-shorter than its shortest.
+step longer than its longest, and with ``resync_hold`` no step shorter
+than its shortest followed by the middle of another step.
 """
 import sys
 from pathlib import Path
@@ -137,5 +137,10 @@ def test_decisions_stay_a_path_of_the_network(seed, d_min, extra, resync, entry,
     # its state, so only its remainder is decided
     assert max(steps) <= d_max
     if hold != "off":
-        inner = steps[1:-1] if entry == "occupancy" or hold == "after-first" else steps[:-1]
-        assert all(n >= d_min for n in inner)
+        # a step shorter than its shortest is followed by a step from its
+        # first state (the next step started), never by the middle of one
+        starts = np.cumsum([0] + steps[:-1])
+        first = 1 if entry == "occupancy" or hold == "after-first" else 0
+        for k in range(first, len(steps) - 1):
+            if steps[k] < d_min:
+                assert net.state_num[decided[starts[k + 1]]] == 2

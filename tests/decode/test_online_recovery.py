@@ -88,12 +88,16 @@ def test_bounded_decision_path_cannot_lock_up():
     assert np.mean(models[after] == truth[after]) > np.mean(plain[after] == truth[after])
 
 
+@pytest.mark.parametrize("hold", ["off", "after-first", "on"])
 @pytest.mark.parametrize("seed", [7, 1])
-def test_recovered_within_one_step(seed):
-    # less noise: the steps are clear once the misleading start is over
+def test_recovered_within_one_step(seed, hold):
+    # less noise: the steps are clear once the misleading start is over;
+    # a re-synchronisation held to the steps' shortest duration may still
+    # catch the start of a step, so the hold does not slow the recovery
     net = alternating(_model_set(), ["L", "R"])
     x, truth = _take(seed, noise=0.3)
-    dec = OnlineDecoder(net, durations={"L": (9, 20), "R": (9, 20)}, resync=3.0)
+    dec = OnlineDecoder(net, durations={"L": (9, 20), "R": (9, 20)}, resync=3.0,
+                        resync_hold=hold)
     models = _decided_models(dec, x)
     wrong = np.flatnonzero(models[MISLEAD:] != truth[MISLEAD:])
     assert wrong.size and wrong.max() < STEP          # misled, then right from step 2 on
