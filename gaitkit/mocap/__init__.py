@@ -17,6 +17,9 @@ steps
     check of the labels.
 synthetic
     A procedural stylistic walker (the built-in corpus).
+capture
+    A take as another capture set-up records it: another length unit or
+    bone lengths, Euler order, joint names, tempo.
 """
 from gaitkit.mocap.bvh import Motion, format_bvh, parse_bvh, read_bvh, write_bvh
 from gaitkit.mocap.skeleton import Pose, Skeleton, forward_kinematics

@@ -7,9 +7,10 @@ corpus' boundaries:
 * per frame, ``lateral = hip_L − hip_R`` on the horizontal plane,
   ``forward = normalize(lateral × up)``; thigh flexion
   ``θ = atan2(thigh·forward, −thigh·up)`` (degrees) with
-  ``thigh = knee − hip``; ``d = θ_L − θ_R`` smoothed by a centred 5-tap
-  moving average (window truncated at the ends).  ``d > 0`` while the left
-  thigh is ahead.
+  ``thigh = knee − hip``; ``d = θ_L − θ_R`` smoothed by a centred moving
+  average over 2/15 s (5 taps at 30 fps, 9 at 60, 17 at 120: the window is
+  a time, so the same walk captured at another rate gets the same steps;
+  truncated at the ends).  ``d > 0`` while the left thigh is ahead.
 * threshold ``h = max(5°, 0.25 · median(|d| over frames with
   |d| ≥ p75(|d|)/2))``; the sign state flips only when ``d`` passes ``+h`` /
   ``−h``; the boundary of a flip is the first frame of the run of equal
@@ -21,7 +22,10 @@ corpus' boundaries:
 
 The method only needs the hip and knee joints (found by name with
 :mod:`gaitkit.mocap.joints`), works for any speed, and needs no foot
-contact, so shuffles, marches and limps are segmented the same way.
+contact, so shuffles, marches and limps are segmented the same way.  It
+takes angles, so the skeleton's length unit and bone lengths do not
+matter; it does need the BVH convention of +Y up (:func:`up_axis_problem`
+says when a take's legs do not point down Y).
 """
 from __future__ import annotations
 
@@ -39,6 +43,8 @@ __all__ = [
     "leg_joints",
     "thigh_difference",
     "segment_steps",
+    "smoothing_taps",
+    "up_axis_problem",
     "find_steps",
     "StepCheck",
     "check_steps",
@@ -46,6 +52,9 @@ __all__ = [
 
 _UP = np.array([0.0, 1.0, 0.0])
 MIN_THRESHOLD_DEG = 5.0
+#: Half-width of the thigh difference's moving average, seconds (2 frames at
+#: 30 fps, the rule's 5 taps on the Bandai-Namco walks).
+SMOOTHING_HALF_SECONDS = 2.0 / 30.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +84,60 @@ def leg_joints(names, preset: str = "auto", roles: dict | None = None) -> LegJoi
     return LegJoints(root=root, **found)
 
 
+def smoothing_taps(frame_time: float | None) -> int:
+    """Taps of the thigh difference's moving average at a frame time.
+
+    ``2·round(SMOOTHING_HALF_SECONDS / frame_time) + 1`` (at least 3):
+    5 at 30 fps, 9 at 60 fps, 17 at 120 fps; None (a rate not known) gives
+    the 30 fps rule's 5.
+    """
+    if frame_time is None:
+        return 5
+    if not (frame_time > 0 and np.isfinite(frame_time)):
+        raise UsageError(f"frame time must be a positive number of seconds, got {frame_time!r}")
+    return 2 * max(1, int(round(SMOOTHING_HALF_SECONDS / float(frame_time)))) + 1
+
+
+def up_axis_problem(positions: np.ndarray, legs: "LegJoints", names) -> str | None:
+    """Why a take's legs do not look Y-up, or None when they do.
+
+    The step finder and the features take +Y as up (the BVH convention).
+    A file made Z-up (some exporters) has its thighs along -Z: the median
+    over frames of the thighs' cosine with -Y is then below 0.5 (60 deg).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (T, J, 3)
+    legs : LegJoints
+    names : sequence of str
+
+    Returns
+    -------
+    str or None
+    """
+    names = list(names)
+    cosines = []
+    for hip, knee in ((legs.hip_l, legs.knee_l), (legs.hip_r, legs.knee_r)):
+        thigh = positions[:, names.index(knee)] - positions[:, names.index(hip)]
+        n = np.linalg.norm(thigh, axis=1)
+        ok = n > 0
+        if np.any(ok):
+            cosines.append(-(thigh[ok] @ _UP) / n[ok])
+    if not cosines:
+        return f"the thighs ({legs.hip_l}, {legs.hip_r}) have no length"
+    c = float(np.median(np.concatenate(cosines)))
+    if c >= 0.5:
+        return None
+    mean_dir = np.mean([positions[:, names.index(k)] - positions[:, names.index(h)]
+                        for h, k in ((legs.hip_l, legs.knee_l), (legs.hip_r, legs.knee_r))],
+                       axis=(0, 1))
+    axis = "XYZ"[int(np.argmax(np.abs(mean_dir)))]
+    sign = "-" if mean_dir[int(np.argmax(np.abs(mean_dir)))] < 0 else "+"
+    return (f"the thighs ({legs.hip_l} -> {legs.knee_l}) point along {sign}{axis}, not down "
+            f"the Y axis (median angle to -Y {np.degrees(np.arccos(np.clip(c, -1, 1))):.0f} "
+            f"deg): gaitkit takes BVH files as +Y up; re-export the take Y-up")
+
+
 def _moving_average(x: np.ndarray, taps: int = 5) -> np.ndarray:
     half = taps // 2
     c = np.concatenate([[0.0], np.cumsum(x)])
@@ -84,7 +147,8 @@ def _moving_average(x: np.ndarray, taps: int = 5) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)
 
 
-def thigh_difference(positions: np.ndarray, legs: LegJoints, names) -> tuple:
+def thigh_difference(positions: np.ndarray, legs: LegJoints, names,
+                     frame_time: float | None = None) -> tuple:
     """Smoothed thigh-flexion difference ``d = θ_L − θ_R`` per frame.
 
     Parameters
@@ -94,6 +158,9 @@ def thigh_difference(positions: np.ndarray, legs: LegJoints, names) -> tuple:
     legs : LegJoints
     names : sequence of str
         Joint names of `positions`' second axis.
+    frame_time : float, optional
+        Seconds per frame: the moving average spans 2/15 s
+        (:func:`smoothing_taps`); None: 5 taps, the 30 fps rule.
 
     Returns
     -------
@@ -116,7 +183,7 @@ def thigh_difference(positions: np.ndarray, legs: LegJoints, names) -> tuple:
         return np.degrees(np.arctan2(np.sum(thigh * fwd, axis=1), -(thigh @ _UP)))
 
     d = flexion(kl, hl) - flexion(kr, hr)
-    return _moving_average(d), fwd
+    return _moving_average(d, smoothing_taps(frame_time)), fwd
 
 
 @dataclass(frozen=True)
@@ -226,7 +293,7 @@ def find_steps(motion: Motion, *, legs: LegJoints | None = None,
     names = motion.skeleton.names
     legs = legs or leg_joints(names)
     pos = motion.positions() if positions is None else positions
-    d, _ = thigh_difference(pos, legs, names)
+    d, _ = thigh_difference(pos, legs, names, motion.frame_time)
     return segment_steps(d, **kwargs)
 
 
@@ -321,7 +388,7 @@ def check_steps(motion: Motion, seg: StepSegmentation, *, legs: LegJoints | None
     names = list(motion.skeleton.names)
     legs = legs or leg_joints(names)
     pos = motion.positions() if positions is None else positions
-    _, fwd = thigh_difference(pos, legs, names)
+    _, fwd = thigh_difference(pos, legs, names, motion.frame_time)
     al, ar = pos[:, names.index(legs.ankle_l)], pos[:, names.index(legs.ankle_r)]
     root = pos[:, names.index(legs.root)] if legs.root else 0.5 * (al + ar)
     n = seg.n_steps
