@@ -168,6 +168,7 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
         acc_window = recipe.get("acc_window", acc_window)
         test_pattern = recipe.get("test_pattern", test_pattern)
         windows = recipe.get("windows", windows)
+        roles = recipe.get("roles", roles) or ()
         styles, takes = recipe.get("styles", styles), recipe.get("takes", takes)
         seed, seconds = recipe.get("seed", seed), recipe.get("seconds", seconds)
     if synthetic and inputs:
@@ -277,7 +278,8 @@ def _recipe_defaults(ctx, config_path) -> dict:
               "accels": c["accels"], "delta_window": c["delta_window"],
               "acc_window": c["acc_window"], "test_pattern": c["test_pattern"] or None,
               "styles": join(s["styles"]), "takes": s["takes"], "seed": s["seed"],
-              "seconds": s["seconds"], "windows": corpus_windows_setting(c)}
+              "seconds": s["seconds"], "windows": corpus_windows_setting(c),
+              "roles": tuple(f"{k}={v}" for k, v in c["roles"].items()) or None}
     return {k: v for k, v in values.items()
             if ctx.get_parameter_source(k) in (ParameterSource.DEFAULT, None)}
 

@@ -20,6 +20,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 from gaitkit.errors import HTKFormatError, UsageError
+from gaitkit.mocap.joints import ROLES
 from gaitkit.realtime.options import from_recipe, toml_check
 
 __all__ = ["DEFAULTS_TEXT", "default_config", "load_config", "config_digest",
@@ -66,6 +67,17 @@ def _check_mixtures(path, value):
                              f"got {value[-1]}", path)
 
 
+def _check_roles(path, value):
+    """``[corpus] roles``: a table of joint name -> one of the known roles."""
+    if not isinstance(value, dict):
+        raise HTKFormatError(f"[corpus] roles must be a table of joint = role, got {value!r}",
+                             path)
+    for joint, role in value.items():
+        if not isinstance(role, str) or role not in ROLES:
+            raise HTKFormatError(f"[corpus] roles: joint {joint!r} has role {role!r}, not one "
+                                 f"of {', '.join(ROLES)}", path)
+
+
 def default_config() -> dict:
     """The defaults, as nested dicts (a fresh copy)."""
     return tomllib.loads(DEFAULTS_TEXT)
@@ -100,6 +112,8 @@ def _check_type(path, section, key, value, default):
                              f"got {value!r}", path)
     if (section, key) == ("train", "mixtures"):
         _check_mixtures(path, value)
+    if (section, key) == ("corpus", "roles"):
+        _check_roles(path, value)
     if (section, key) == ("train", "mixture_iterations") and value < -1:
         raise HTKFormatError(f"[train] mixture_iterations must be -1 (as herest_iterations) "
                              f"or a number of HERest iterations >= 0, got {value}", path)

@@ -46,7 +46,7 @@ from gaitkit.mocap import features as F
 from gaitkit.mocap import synthetic
 from gaitkit.mocap.bvh import Motion, parse_bvh, read_bvh, write_bvh
 from gaitkit.mocap.joints import joint_groups
-from gaitkit.mocap.steps import find_steps, leg_joints
+from gaitkit.mocap.steps import find_steps, leg_joints, up_axis_problem
 from gaitkit.recipe.cluster import worker_address
 
 __all__ = ["PrepareConfig", "collect_inputs", "prepare_corpus", "prepare_synthetic",
@@ -240,6 +240,7 @@ class _TakeResult:
     steps: tuple = ()
     motion: Motion | None = None
     record: dict | None = None
+    static_range: tuple | None = None   # (min, max) of each static column over the take
 
 
 def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _TakeResult:
@@ -286,6 +287,10 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
                            failure=("mismatch", str(exc), None))
     result = _TakeResult(src, name, reference=first)
     positions = motion.positions()
+    problem = up_axis_problem(positions, first.legs, motion.skeleton.names)
+    if problem is not None:
+        return _TakeResult(src, status="failed", worker=worker_address(),
+                           failure=("mismatch", f"take {name}: {problem}", None))
     seg = find_steps(motion, legs=first.legs, positions=positions, left=config.labels[0],
                      right=config.labels[1])
     if seg.n_steps == 0:
@@ -296,6 +301,7 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
     start, end = seg.crop
     feats = F.extract_features(motion, first.spec)
     statics = feats[start:end].astype(np.float32)
+    result.static_range = (statics.min(axis=0), statics.max(axis=0))
     if shared.windows:
         data = htk_deltas.apply_windows(statics, shared.windows).astype(np.float32)
     elif config.deltas:
@@ -385,7 +391,36 @@ def _write_take(out_dir, result: _TakeResult, config: PrepareConfig, take_info) 
         param=rel.replace(os.sep, "/"), style=info.pop("style", None), extra=info,
         **result.record)
     return _TakeResult(result.src, name, "ok", result.message, None, result.reference,
-                       record=record)
+                       record=record, static_range=result.static_range)
+
+
+def constant_columns(results, columns) -> list:
+    """The static columns that do not change over the training takes.
+
+    HCompV cannot make a prototype of a dimension with zero variance, so a
+    feature joint that never moves (CMU's clavicles in the BVH
+    conversions, a joint the capture did not track) stops training; found
+    here, it is named.  Over every take when none is a training take.
+
+    Parameters
+    ----------
+    results : sequence of _TakeResult
+        The prepared takes (``status == "ok"``, with ``static_range``).
+    columns : sequence of str
+        The static columns' names.
+
+    Returns
+    -------
+    list of str
+        Names of the columns whose range over the takes is 0.
+    """
+    ok = [r for r in results if r.status == "ok" and r.static_range is not None]
+    train = [r for r in ok if r.record.split == "train"] or ok
+    if not train:
+        return []
+    lo = np.min([r.static_range[0] for r in train], axis=0)
+    hi = np.max([r.static_range[1] for r in train], axis=0)
+    return [columns[k] for k in np.flatnonzero(hi - lo <= 0.0)]
 
 
 def write_corpus_lists(manifest: Manifest, out_dir) -> None:
@@ -530,6 +565,14 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
                          + (f" ({len(failed)} unreadable)" if failed else ""))
     left, right = config.labels
     spec, groups, legs, frame_time = first.spec, first.groups, first.legs, first.frame_time
+    still = constant_columns(results, list(spec.columns))
+    if still:
+        joints = list(dict.fromkeys(c.rsplit(".", 1)[0] for c in still))
+        raise UsageError(f"feature joint(s) {', '.join(joints)} do not move in any training "
+                         f"take ({len(still)} constant column(s): {', '.join(still[:6])}"
+                         f"{' ...' if len(still) > 6 else ''}); a model cannot be trained on "
+                         f"a constant dimension: leave them out of the feature joints "
+                         f"([corpus] joints or --joints)")
 
     manifest = Manifest(
         features=spec, frame_time=frame_time, parm_kind=kind, groups=groups,

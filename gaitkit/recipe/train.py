@@ -311,9 +311,16 @@ def _train_stats(corpus_dir, files) -> TrainStats:
     return TrainStats(int(total), mean, np.sqrt(np.maximum(s2 / total - mean ** 2, 0.0)))
 
 
+#: The mapping's shrinkage when there is one training take (nothing to leave
+#: out): what leave-one-take-out chose on both Bandai-Namco splits (1, with
+#: the input's causal differences).
+ONE_TAKE_SHRINKAGE = 1.0
+
+
 def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
     """The mapping's shrinkage by leave-one-take-out (:mod:`gaitkit.recipe.tune`);
-    None where it cannot run (diagonal models, fewer than two training takes)."""
+    with one training take :data:`ONE_TAKE_SHRINKAGE` and the causal
+    differences, not cross-validated (and said so); None for diagonal models."""
     model_set = read_mmf([mmf_path])
     n_train = len(manifest.takes_of("train"))
     # a defunct mixture component (weight <= MINMIX, as HERest leaves one that
@@ -321,9 +328,21 @@ def _tune_stage(mmf_path, manifest, corpus_dir, train_stats, report):
     # of the mapping
     full = all(m.gaussian.is_full for h in model_set for st in h.states
                for sm in st.streams for m in sm.mixtures if m.weight > MINMIX)
-    if n_train < 2 or not full:
-        report["tune"] = "not run (needs full covariances and two training takes)"
+    if not full:
+        report["tune"] = "not run (needs full covariances)"
         return None
+    if n_train < 2:
+        # nothing to leave out: the choice leave-one-take-out made on both
+        # Bandai splits (15 takes each), not the exact mapping, which
+        # overfits most when the training data is one take
+        report["tune"] = 0.0
+        report["tune_note"] = "one training take: not cross-validated, the Bandai splits' choice"
+        return {"shrinkage": ONE_TAKE_SHRINKAGE,
+                "input_deltas": "causal" if manifest.vec_size // manifest.n_static >= 2
+                else False, "delay_frames": 0,
+                "criterion": "not cross-validated (one training take): the shrinkage and "
+                             "input deltas leave-one-take-out chose on both Bandai splits",
+                "table": [], "takes": [f.name for f in manifest.takes_of("train")]}
     t0 = time.perf_counter()
     tuning = choose_shrinkage(model_set, manifest, corpus_dir,
                               train_mean=train_stats.mean)
