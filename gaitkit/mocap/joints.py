@@ -243,7 +243,8 @@ def find_joint(names, role: str, preset: str = "auto", roles: dict | None = None
         if table[n] == role:
             return n
     raise UsageError(f"no joint recognised as {role!r} among {', '.join(names)}; "
-                     f"name it in the joint config")
+                     f"give its role: --role JOINT={role} (gaitkit prepare) or "
+                     f"roles = {{ JOINT = \"{role}\" }} under [corpus] in the recipe")
 
 
 @dataclass(frozen=True)

@@ -209,7 +209,8 @@ class ReconstructorOptions:
         toml=("decode", "decoder_input"))
     resync: float = _setting(
         3.0, "Re-synchronisation margin of the decision path, log units per observed "
-        "dimension (viterbi; 0: decide the best partial path, the paper's).", low=0.0,
+        "dimension at 30 fps (x rate/30 at another rate; viterbi; 0: decide the best "
+        "partial path, the paper's).", low=0.0,
         high=1e6, toml=("decode", "resync"))
     step_bounds: bool = _setting(
         True, "Bound the decoder's step durations by the training steps (0.6x the median "

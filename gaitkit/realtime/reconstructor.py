@@ -253,6 +253,9 @@ def load_model_dir(model_dir, mixtures=None):
     return ModelDir(model_dir).load(mixtures)
 
 
+#: The frame rate (fps) at which the decoder's re-synchronisation margin is
+#: given: at another rate the margin in log units scales by rate / 30.
+RESYNC_REFERENCE_RATE = 30.0
 #: Seconds of input whose mean the decoder's offset calibration takes.
 PHASE_CALIBRATION_SECONDS = 2.0
 #: The decoder calibration's prior (:class:`Calibration`'s ``prior_frames``,
@@ -394,7 +397,11 @@ class Reconstructor:
             raise UsageError("causal_deltas and input_deltas are two ways of giving the "
                              "mapping the input's deltas: choose one")
         decoder_input, step_bounds = o.decoder_input, o.step_bounds
-        resync = o.resync if o.resync > 0 and strategy == "viterbi" else None
+        # the margin is a gap between path scores, which grows with the frames
+        # per second of the same evidence: it is per 1/30 s (the rate it was
+        # chosen at), so the same walk at 120 fps re-synchronises as at 30
+        resync = (o.resync * manifest.frame_rate / RESYNC_REFERENCE_RATE
+                  if o.resync > 0 and strategy == "viterbi" else None)
         self.model_set = model_set
         self.manifest = manifest
         self.settings = o

@@ -81,6 +81,11 @@ def test_explicit_groups_and_roles():
         joint_roles(BANDAI, "maya")
     with pytest.raises(UsageError, match="no joint recognised as 'upper_leg_r'"):
         find_joint(BANDAI, "upper_leg_r")
+    # the message says the two ways of naming it: the command line and the recipe
+    with pytest.raises(UsageError, match=r"give its role: --role JOINT=upper_leg_r \(gaitkit "
+                                         r"prepare\) or roles = \{ JOINT = \"upper_leg_r\" \} "
+                                         r"under \[corpus\]"):
+        find_joint(["Becken", "Bein_L"], "upper_leg_r")
 
 
 def test_dimension_mask_by_joint():

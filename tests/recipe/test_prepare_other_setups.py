@@ -1,6 +1,7 @@
 """Another performer's capture set-up through prepare (and train): a joint
 that never moves, a Z-up file, joint names no preset knows given as roles in
 the recipe, a frame rate other than 30 fps, one training take."""
+import dataclasses
 import json
 import warnings
 
@@ -19,6 +20,7 @@ from gaitkit.mocap.synthetic import walk
 from gaitkit.recipe.config import load_config
 from gaitkit.recipe.demo import prepare_config
 from gaitkit.recipe.prepare import PrepareConfig, prepare_corpus
+from gaitkit.realtime.reconstructor import load_model_dir
 from gaitkit.recipe.train import ONE_TAKE_SHRINKAGE, train_models
 
 JOINTS = ("Spine", "Neck", "LeftArm", "RightArm", "LeftUpLeg", "LeftLeg", "RightUpLeg",
@@ -174,3 +176,19 @@ def test_one_training_take_gets_the_recorded_fallback_shrinkage(tmp_path):
     assert tuning["takes"] == ["walk_normal_001"]
     assert "one training take" in report["tune_note"]
     assert Manifest.read(models).extra["tuning"]["shrinkage"] == 1.0
+
+
+def test_the_resync_margin_is_per_thirtieth_of_a_second(tiny):
+    # the same models read as a 120 fps corpus: a score gap over the same
+    # seconds of walk is 4 x as many frames, so the margin is 4 x the 30 fps one
+    from gaitkit.realtime.reconstructor import RESYNC_REFERENCE_RATE, Reconstructor
+    model_set, manifest, stats = load_model_dir(tiny.models)
+    at_30 = Reconstructor(model_set, manifest, train_mean=stats.mean)
+    fast = dataclasses.replace(manifest, frame_time=manifest.frame_time / 4.0)
+    at_120 = Reconstructor(model_set, fast, train_mean=stats.mean)
+    assert RESYNC_REFERENCE_RATE == 30.0
+    assert at_30.decoder.resync == pytest.approx(3.0 * manifest.frame_rate / 30.0, rel=1e-12)
+    assert at_120.decoder.resync == pytest.approx(4.0 * at_30.decoder.resync, rel=1e-9)
+    # the paper's set-up (no re-synchronisation) stays without at any rate
+    assert Reconstructor(model_set, fast, train_mean=stats.mean, resync=0.0).decoder.resync \
+        is None
