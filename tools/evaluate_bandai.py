@@ -198,6 +198,19 @@ SPLITS = (("train 001 / test 002", "*_002", "split-001-002"),
           ("train 002 / test 001", "*_001", "split-002-001"))
 
 
+def splits_of(patterns=None):
+    """The two splits: :data:`SPLITS`, or for another corpus (``--splits
+    '*_01,*_02'``) the two test patterns, each split training on the rest."""
+    if not patterns:
+        return SPLITS
+    pats = [p.strip() for p in patterns.split(",") if p.strip()]
+    if len(pats) != 2:
+        raise UsageError(f"--splits needs two test patterns, comma-separated, got {patterns!r}")
+    return tuple((f"test {p}, train the rest", p,
+                  "split-test-" + "".join(ch if ch.isalnum() else "_" for ch in p).strip("_"))
+                 for p in pats)
+
+
 def decode_per_take(corpus_dir, model_dir, config):
     """Per test take: the default reconstructor's steps against the automatic
     labels (HResults %Corr / %Acc) and its longest run on one model."""
@@ -225,7 +238,7 @@ def decode_per_take(corpus_dir, model_dir, config):
 def experiment_both(args, config):
     """Both Bandai splits with the recipe's defaults, the baselines and a per-take table."""
     summary, texts = {}, []
-    for title, pattern, sub in SPLITS:
+    for title, pattern, sub in splits_of(args.splits):
         work = os.path.join(args.work, sub)
         corpus, models = os.path.join(work, "corpus"), os.path.join(work, "models")
         seen = []
@@ -302,8 +315,9 @@ def experiment_loso(args, config):
         t0 = time.perf_counter()
         fold = os.path.join(work, style)
         log(f"[loso {k}/{len(styles)}] held-out style {style}")
+        # the style's takes by name (a glob of the exact names: any naming)
         manifest, _ = prepare(args.data, os.path.join(fold, "corpus"), config,
-                              f"*_walk_{style}_*")
+                              ",".join(n for n in names if E.take_style(n) == style))
         train(os.path.join(fold, "corpus"), os.path.join(fold, "models"), config, seen)
         result = run_evaluation(os.path.join(fold, "corpus"), os.path.join(fold, "models"),
                                 config, conditions, seen)
@@ -461,7 +475,8 @@ def experiment_calibration(args, config):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--data", default=DEFAULT_DATA, help="the bandai-walk folder")
+    p.add_argument("--data", default=DEFAULT_DATA,
+                   help="the bandai-walk folder, or another performer's (with --config, --splits)")
     p.add_argument("--config", default=DEFAULT_RECIPE, help="the recipe (TOML)")
     p.add_argument("--work", default=os.path.join("out", "bandai"),
                    help="work folder (default out/bandai)")
@@ -476,6 +491,9 @@ def main(argv=None) -> int:
                    help="train 001/test 002 and the reverse: defaults, baselines, per-take table")
     p.add_argument("--main", action="store_true",
                    help="also run the train-001/test-002 table with --loso/--calibration")
+    p.add_argument("--splits", default=None,
+                   help="with --both-splits: the two splits' test patterns for another corpus, "
+                        "e.g. '*_01,*_02' (default the Bandai takes' '*_002,*_001')")
     p.add_argument("--unit", default="cm", help="the skeleton's length unit (Bandai: cm)")
     args = p.parse_args(argv)
     if not os.path.isdir(args.data) or not any(f.lower().endswith(".bvh")

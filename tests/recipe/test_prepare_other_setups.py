@@ -192,3 +192,43 @@ def test_the_resync_margin_is_per_thirtieth_of_a_second(tiny):
     # the paper's set-up (no re-synchronisation) stays without at any rate
     assert Reconstructor(model_set, fast, train_mean=stats.mean, resync=0.0).decoder.resync \
         is None
+
+
+def _transfer_tool():
+    import importlib.util
+    import sys
+    from pathlib import Path
+    tools = Path(__file__).resolve().parents[2] / "tools"
+    sys.path.insert(0, str(tools))            # it imports evaluate_bandai beside it
+    try:
+        spec = importlib.util.spec_from_file_location("evaluate_transfer",
+                                                      tools / "evaluate_transfer.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(tools))
+    return module
+
+
+def test_evaluate_transfer_skips_without_the_data_and_adapts_the_recipe(tmp_path, capsys):
+    tool = _transfer_tool()
+    assert tool.main(["--data", str(tmp_path / "absent"), "--work", str(tmp_path / "w")]) == 0
+    assert "is absent (or has no BVH files): skipped" in capsys.readouterr().out
+    (tmp_path / "some").mkdir()
+    (tmp_path / "some" / "a.bvh").write_text("HIERARCHY\n")
+    assert tool.main(["--data", str(tmp_path / "some"), "--transforms", "fps59"]) == 2
+    assert "unknown transform(s) fps59" in capsys.readouterr().err
+    base = load_config(tool.EB.DEFAULT_RECIPE)
+    renamed = tool.transform_config(base, "renamed")
+    assert renamed["corpus"]["joints"][0] == "Becken"
+    assert renamed["corpus"]["roles"]["Oberschenkel_li"] == "upper_leg_l"
+    native = tool.transform_config(base, "fps120-native")
+    assert native["corpus"]["fps"] == 120.0 and native["synthesis"]["past"] == 80
+    assert tool.transform_config(base, "fps60-native-p20")["synthesis"]["past"] == 20
+    # a transform that should not change the figures, outside the tolerance
+    row = {sub: {"rot_deg": 10.0, "ridge_hist_deg": 12.0, "acc_mean": 90.0, "takes_90": 3,
+                 "takes": 4} for _, _, sub in tool.EB.SPLITS}
+    moved = {sub: dict(r, rot_deg=10.6) for sub, r in row.items()}
+    text = tool.format_table({"original": row, "metres": moved, "bones1.1": moved}, 0.5, 10.0)
+    assert "metres" in text and "max |d rot| 0.60, |d %Acc| 0.0 OUTSIDE the tolerance" in text
+    assert text.count("OUTSIDE") == 1         # bone lengths change the walk: no verdict
