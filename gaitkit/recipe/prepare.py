@@ -27,13 +27,14 @@ from __future__ import annotations
 import fnmatch
 import math
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from gaitkit.corpus.manifest import (CORPUS_LISTS, MANIFEST_NAME, CorpusTake, ExcludedTake,
                                      FailedInput, Manifest)
-from gaitkit.errors import HTKFormatError, UsageError
+from gaitkit.errors import GaitkitWarning, HTKFormatError, UsageError
 from gaitkit.fileio import atomic_write
 from gaitkit.htk import deltas as htk_deltas
 from gaitkit.htk import label as htk_label
@@ -241,6 +242,7 @@ class _TakeResult:
     motion: Motion | None = None
     record: dict | None = None
     static_range: tuple | None = None   # (min, max) of each static column over the take
+    warning: str | None = None          # said by the client (workers' warnings are lost)
 
 
 def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _TakeResult:
@@ -289,8 +291,10 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
     positions = motion.positions()
     problem = up_axis_problem(positions, first.legs, motion.skeleton.names)
     if problem is not None:
-        return _TakeResult(src, status="failed", worker=worker_address(),
-                           failure=("mismatch", f"take {name}: {problem}", None))
+        # not refused: with root = "none" a corpus that is Z-up throughout
+        # still trains, but its root features and the step check are wrong
+        result.warning = (f"{src}: take {name}: {problem}; its root features and "
+                          f"step check take the wrong axis as up")
     seg = find_steps(motion, legs=first.legs, positions=positions, left=config.labels[0],
                      right=config.labels[1])
     if seg.n_steps == 0:
@@ -515,6 +519,8 @@ def prepare_corpus(inputs, out_dir, config: PrepareConfig | None = None, *,
 
     def take_done(k, result):
         # written as it arrives (any order: one file per take); kept: its record only
+        if result.warning:
+            warnings.warn(result.warning, GaitkitWarning, stacklevel=3)
         result = _write_take(out_dir, result, config, take_info)
         results[k] = result
         done[0] += 1

@@ -86,12 +86,19 @@ def _z_up(m):
     return Motion.from_pose(m.skeleton, Pose(rot, trans), m.frame_time, m.name)
 
 
-def test_a_z_up_file_is_a_clear_error_naming_it(tmp_path):
+def test_a_z_up_file_is_named_in_a_warning(tmp_path):
     folder = _takes(tmp_path, _z_up, styles=("normal",), takes=1)
-    with pytest.raises(UsageError, match=r"walk_normal_001\.bvh: take walk_normal_001: the "
-                                         r"thighs \(LeftUpLeg -> LeftLeg\) point along -Z, not "
-                                         r"down the Y axis .*re-export the take Y-up"):
-        prepare_corpus([folder], tmp_path / "corpus", PrepareConfig())
+    with pytest.warns(GaitkitWarning, match=r"walk_normal_001\.bvh: take walk_normal_001: the "
+                                            r"thighs \(LeftUpLeg -> LeftLeg\) point along -Z, "
+                                            r"not down the Y axis .*re-export the take Y-up; its "
+                                            r"root features and step check"):
+        m = prepare_corpus([folder], tmp_path / "corpus", PrepareConfig())
+    assert len(m.takes) == 1
+    # a Y-up take: no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GaitkitWarning)
+        prepare_corpus([_takes(tmp_path, styles=("normal",), takes=1, sub="y")],
+                       tmp_path / "corpus_y", PrepareConfig())
 
 
 RENAME = {"Hips": "Becken", "Spine": "Ruecken", "Neck": "Hals", "LeftArm": "Oberarm_li",
