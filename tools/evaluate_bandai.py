@@ -274,6 +274,9 @@ def format_per_take(result) -> str:
                      + f"{vals[0] / vals[4]:8.2f} {d['steps_rec']:3d}/{d['steps_ref']:<3d} "
                        f"{d['corr']:6.1f} {d['acc']:6.1f} {d['longest_run_s']:6.2f}")
     lines.append(f"{'mean':34s}" + "".join(f"{rows[c]['rot_deg']:10.2f}" for _, c in cols))
+    lines.append(f"{'mean, legs only (no hips)':34s}"
+                 + "".join(f"{rows[c].get('rot_legs_deg', float('nan')):10.2f}"
+                           for _, c in cols))
     acc = [d["acc"] for d in result["decode"].values()]
     lines.append(f"steps %Acc per take: min {min(acc):.1f}, mean {np.mean(acc):.1f}, "
                  f"{sum(a >= 90.0 for a in acc)} of {len(acc)} takes at 90 or more; "
@@ -327,8 +330,8 @@ def experiment_loso(args, config):
 
 
 def format_loso(summary) -> str:
-    head = (f"{'condition':40s} {'rot(deg)':>9s} {'+-sd':>5s} {'pos':>7s} {'+-sd':>5s} "
-            f"{'jerk':>6s} {'med(us)':>8s} {'p99(us)':>8s} {'replay fps':>10s}")
+    head = (f"{'condition':40s} {'rot(deg)':>9s} {'+-sd':>5s} {'legs':>6s} {'pos':>7s} "
+            f"{'+-sd':>5s} {'jerk':>6s} {'med(us)':>8s} {'p99(us)':>8s} {'replay fps':>10s}")
     lines = [f"leave one style out: mean over {len(summary['folds'])} folds "
              f"({', '.join(summary['folds'])}); pos in {summary.get('unit', '')}", head,
              "-" * len(head)]
@@ -336,6 +339,7 @@ def format_loso(summary) -> str:
         t = (f"{r['median_us']:8.1f} {r['p99_us']:8.1f} {r['replay_fps']:10.0f}"
              if "median_us" in r else "")
         lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} {r['rot_deg_sd']:5.2f} "
+                     f"{r.get('rot_legs_deg', float('nan')):6.2f} "
                      f"{r['pos']:7.3f} {r['pos_sd']:5.2f} {r['jerk']:6.2f} {t}")
     return "\n".join(lines) + "\n"
 

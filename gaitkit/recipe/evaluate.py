@@ -7,6 +7,11 @@ output statics (hips and legs) compared with the real ones:
 ``rot_deg``
     mean geodesic angle between true and reconstructed joint rotations of
     the output joints (degrees);
+``rot_legs_deg``
+    the same over the output joints but the root joint (the hips): the
+    legs' error alone (UpperLeg, LowerLeg, Foot, Toes on the Bandai
+    skeleton), the figure issue 13 quotes; ``rot_joint_deg`` gives each
+    output joint's mean;
 ``pos``
     mean distance of the leg joints after forward kinematics (the
     skeleton's unit; the upper body and the root translation are the
@@ -118,6 +123,9 @@ class TakeScorer:
         self.rot_cols = np.array([cols for _, cols in rot], dtype=np.intp).reshape(-1, 3)
         sk = self.spec.skeleton
         root = self.spec.root_joint
+        self.rot_joints = joints
+        # the legs: every output rotation joint but the root joint
+        self.legs = np.array([k for k, j in enumerate(joints) if j != root], dtype=np.intp)
         self.leg_idx = [sk.index(j) for j in joints if j != root]
         self.frame_time = manifest.frame_time
         self.frame_rate = manifest.frame_rate
@@ -146,11 +154,20 @@ class TakeScorer:
         y_true = statics_true[:, self.out_static]
         t = y_true[:, self.rot_cols]
         p = y_pred[:, self.rot_cols]
-        rot = float(np.mean(geodesic_angle(t, p))) if self.rot_cols.size else float("nan")
+        if self.rot_cols.size:
+            angles = geodesic_angle(t, p)                       # (T, joints)
+            rot = float(np.mean(angles))
+            per_joint = dict(zip(self.rot_joints, map(float, np.mean(angles, axis=0))))
+            legs = (float(np.mean(angles[:, self.legs])) if self.legs.size
+                    else float("nan"))
+        else:
+            rot = legs = float("nan")
+            per_joint = {}
         full = statics_true.copy()
         full[:, self.out_static] = y_pred
         pos_t, pos_p = self._positions(statics_true), self._positions(full)
-        return {"rot_deg": rot, "pos": float(np.mean(position_error(pos_t, pos_p))),
+        return {"rot_deg": rot, "rot_legs_deg": legs, "rot_joint_deg": per_joint,
+                "pos": float(np.mean(position_error(pos_t, pos_p))),
                 "jerk": jerk_ratio(pos_t, pos_p, self.frame_rate)}
 
 
@@ -200,8 +217,12 @@ def regression_row(name, predict, takes, scorer, in_static) -> dict:
 def _summarise(name, per_take, styles_true, styles_pred, timing=None):
     row = {"condition": name, "takes": len(per_take),
            "per_take": [m["rot_deg"] for m in per_take]}
-    for k in ("rot_deg", "pos", "jerk"):
+    for k in ("rot_deg", "rot_legs_deg", "pos", "jerk"):
         row[k] = float(np.mean([m[k] for m in per_take]))
+    row["per_take_legs"] = [m["rot_legs_deg"] for m in per_take]
+    joints = per_take[0]["rot_joint_deg"] if per_take else {}
+    row["rot_joint_deg"] = {j: float(np.mean([m["rot_joint_deg"][j] for m in per_take]))
+                            for j in joints}
     row["style_acc"] = float(np.mean([a == b for a, b in zip(styles_true, styles_pred)]))
     if timing:
         row.update(timing)
@@ -380,15 +401,17 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
 
 def format_table(result: dict) -> str:
     """The rows as a fixed-width text table."""
-    head = (f"{'condition':40s} {'rot(deg)':>9s} {'pos':>8s} {'jerk':>6s} {'style':>6s} "
-            f"{'med(us)':>8s} {'p99(us)':>8s} {'replay fps':>10s}")
+    head = (f"{'condition':40s} {'rot(deg)':>9s} {'legs':>6s} {'pos':>8s} {'jerk':>6s} "
+            f"{'style':>6s} {'med(us)':>8s} {'p99(us)':>8s} {'replay fps':>10s}")
     lines = [head, "-" * len(head)]
     for r in result["rows"]:
         t = (f"{r['median_us']:8.1f} {r['p99_us']:8.1f} {r['replay_fps']:10.0f}"
              if "median_us" in r else f"{'':8s} {'':8s} {'':10s}")
-        lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} {r['pos']:8.3f} {r['jerk']:6.2f} "
-                     f"{r['style_acc']:6.2f} {t}")
-    lines.append("units: rot degrees; pos the skeleton's length unit (that of its BVH "
+        lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} "
+                     f"{r.get('rot_legs_deg', float('nan')):6.2f} {r['pos']:8.3f} "
+                     f"{r['jerk']:6.2f} {r['style_acc']:6.2f} {t}")
+    lines.append("units: rot degrees (legs: the output joints but the hips); pos the "
+                 "skeleton's length unit (that of its BVH "
                  "offsets: cm for the walker and the Bandai takes); jerk reconstructed over "
                  "real (1 = as smooth); style fraction of takes recognised")
     lines.append(f"style classifier: chance {result['chance']:.2f}, on the real legs "

@@ -225,11 +225,12 @@ def loso_summary(folds) -> dict:
     for name in [r["condition"] for r in folds[0][1]["rows"]]:
         per = [next(r for r in res["rows"] if r["condition"] == name) for _, res in folds]
         row = {"condition": name, "folds": len(per)}
-        for key in ("rot_deg", "pos", "jerk", "median_us", "p99_us", "replay_fps"):
+        for key in ("rot_deg", "rot_legs_deg", "pos", "jerk", "median_us", "p99_us",
+                    "replay_fps"):
             vals = [r[key] for r in per if key in r]
             if vals:
                 row[key] = float(np.mean(vals))
-                if key in ("rot_deg", "pos"):
+                if key in ("rot_deg", "rot_legs_deg", "pos"):
                     row[key + "_sd"] = float(np.std(vals))
         rows.append(row)
     warned = []
@@ -245,14 +246,15 @@ def loso_summary(folds) -> dict:
 def format_loso(summary) -> str:
     """The mean over folds as a fixed-width text table (no timing columns:
     they are measured, and would differ from run to run)."""
-    head = (f"{'condition':40s} {'rot(deg)':>9s} {'+-sd':>5s} {'pos':>7s} {'+-sd':>5s} "
-            f"{'jerk':>6s}")
+    head = (f"{'condition':40s} {'rot(deg)':>9s} {'+-sd':>5s} {'legs':>6s} {'pos':>7s} "
+            f"{'+-sd':>5s} {'jerk':>6s}")
     lines = [f"leave one style out: mean over {len(summary['folds'])} folds "
              f"({', '.join(summary['folds'])})", head, "-" * len(head)]
     for r in summary["rows"]:
         lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} {r['rot_deg_sd']:5.2f} "
+                     f"{r.get('rot_legs_deg', float('nan')):6.2f} "
                      f"{r['pos']:7.3f} {r['pos_sd']:5.2f} {r['jerk']:6.2f}")
-    lines.append("units: rot degrees; pos the skeleton's length unit; jerk reconstructed "
+    lines.append("units: rot degrees (legs: the output joints but the hips); pos the skeleton's length unit; jerk reconstructed "
                  "over real (1 = as smooth); the style column is left out (the held-out "
                  "style is unknown to the classifier)")
     return "\n".join(lines) + "\n"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gaitkit.corpus import ModelDir
+from gaitkit.corpus import Manifest, ModelDir
 from gaitkit.errors import GaitkitError, GaitkitWarning, UsageError
 from gaitkit.htk.label import read_lab, read_mlf
 from gaitkit.htk.mmf import read_mmf
@@ -17,7 +17,8 @@ from gaitkit.htk.param import read_param
 from gaitkit.mocap.bvh import read_bvh
 from gaitkit.mocap.synthetic import walker_skeleton
 from gaitkit.recipe.decode import decode_corpus, runs_to_labels
-from gaitkit.recipe.evaluate import QUICK_CONDITIONS, evaluate, format_table, write_results
+from gaitkit.recipe.evaluate import (QUICK_CONDITIONS, TakeScorer, evaluate, format_table,
+                                     load_takes, write_results)
 from gaitkit.recipe.reconstruct import reconstruct_file
 from gaitkit.recipe.synthesise import synthesise_labels
 from gaitkit.recipe.train import train_models
@@ -307,11 +308,38 @@ def test_evaluate_rows_and_table(tiny, tmp_path):
         line = next(ln for ln in lines if ln.startswith(row["condition"]))
         assert f"{row['rot_deg']:.2f}" in line and f"{row['pos']:.3f}" in line
     assert "style classifier: chance 0.33" in lines[-1]
-    assert lines[-2].startswith("units: rot degrees; pos the skeleton's length unit")
+    assert lines[-2].startswith("units: rot degrees (legs: the output joints but the hips)")
     assert "jerk reconstructed over real" in lines[-2]
     write_results(result, tmp_path / "r.json", tmp_path / "r.txt")
     assert json.loads((tmp_path / "r.json").read_text()) == json.loads(json.dumps(result))
     assert (tmp_path / "r.txt").read_text() == text
+
+
+def test_scorer_legs_error_leaves_the_hips_out(tiny):
+    """Worked example: one leg joint turned by 12 degrees, everything else exact.
+
+    The legs' mean is 12 / (output joints but the root joint), the whole
+    output's 12 / (output joints), and the per-joint table names the joint."""
+    manifest = Manifest.of_corpus(tiny.corpus)
+    takes = load_takes(tiny.corpus, manifest, "train")
+    scorer = TakeScorer(manifest, takes)
+    statics = takes[0][2]
+    y = statics[:, scorer.out_static].copy()
+    joints = scorer.rot_joints
+    root = manifest.features.root_joint
+    leg = next(j for j in joints if j != root)
+    k = joints.index(leg)
+    cols = scorer.rot_cols[k]
+    turned = (Rotation.from_rotvec(y[:, cols])
+              * Rotation.from_rotvec([np.radians(12.0), 0.0, 0.0])).as_rotvec()
+    y[:, cols] = turned
+    m = scorer.score(statics, y)
+    n_legs = sum(j != root for j in joints)
+    assert set(m["rot_joint_deg"]) == set(joints)
+    assert m["rot_joint_deg"][leg] == pytest.approx(12.0, abs=1e-6)
+    assert all(m["rot_joint_deg"][j] == pytest.approx(0.0, abs=1e-6) for j in joints if j != leg)
+    assert m["rot_legs_deg"] == pytest.approx(12.0 / n_legs, abs=1e-6)
+    assert m["rot_deg"] == pytest.approx(12.0 / len(joints), abs=1e-6)
 
 
 def test_mapping_beats_state_means_on_the_test_takes(tiny):
