@@ -192,7 +192,8 @@ def _print_warnings(seen):
 BOTH_CONDITIONS = (
     ("recipe defaults", {}),
     ("paper (exact mapping, plain forward Viterbi)", E.PAPER),
-    ("no mapping (state means)", {"mapping": False}),
+    ("no mapping (state means)", {"mapping": False, "variance_scale": "off",
+                                  "assignment": "hard"}),
 )
 SPLITS = (("train 001 / test 002", "*_002", "split-001-002"),
           ("train 002 / test 001", "*_001", "split-002-001"))

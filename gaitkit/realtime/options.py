@@ -249,8 +249,9 @@ class ReconstructorOptions:
         False, "Also observe the input deltas (adds their window's frames of delay).",
         toml=("synthesis", "input_deltas"))
     assignment: str = _setting(
-        "hard", "Map each frame with its decoded state (hard) or with every state weighted "
-        "by the decoder's posteriors (soft).", choices=("hard", "soft"),
+        "auto", "Map each frame with its decoded state (hard) or with every state weighted "
+        "by the decoder's posteriors (soft); auto: the model folder's leave-one-take-out "
+        "choice (else hard).", choices=("auto", "hard", "soft"),
         toml=("synthesis", "assignment"))
     mixture_mapping: str = _setting(
         "moment", "How a state with several mixture components maps the input (a mixture "
@@ -266,6 +267,34 @@ class ReconstructorOptions:
     calibration_seconds: float = _setting(
         2.0, "Seconds the calibration averages over.", low=0.05, high=600.0, units="s",
         toml=("synthesis", "calibration_seconds"))
+    shrink_to: str = _setting(
+        "auto", "What the mapping's shrinkage pulls each state's regression towards: zero "
+        "(ridge), model (the regression pooled over the states of its model), all (pooled "
+        "over every state), or auto (the model folder's leave-one-take-out choice).",
+        choices=("auto", "zero", "model", "all"), toml=("synthesis", "shrink_to"))
+    conditional_covariance: str = _setting(
+        "auto", "The mapped covariance of a shrunk regression: ridge (S_yy - A S_xy), "
+        "residual (the covariance of what the shrunk predictor leaves), or auto (the model "
+        "folder's choice).", choices=("auto", "ridge", "residual"),
+        toml=("synthesis", "conditional_covariance"))
+    causal_span: int = _setting(
+        0, "Frames the mapping's causal difference spans, (x_t - x_(t-k)) / k (no delay); "
+        "0: the model folder's leave-one-take-out choice (else 1).", low=0, high=MAX_LAG,
+        units="frames", toml=("synthesis", "causal_span"))
+    causal_accels: str = _setting(
+        "auto", "Give the mapping the input's causal second differences as accelerations "
+        "(with the causal deltas; no delay): on, off, or auto (the model folder's choice).",
+        choices=("auto", "on", "off"), toml=("synthesis", "causal_accels"))
+    pool_shrinkage: float = _setting(
+        -1.0, "Ridge shrinkage of the pooled regression the states are shrunk towards "
+        "(shrink_to model or all), times its input variances; < 0: the model folder's "
+        "choice (else 0).", low=-1.0, high=1e6, toml=("synthesis", "pool_shrinkage"))
+    variance_scale: str = _setting(
+        "auto", "Scale the mapped variances per synthesised dimension as the model folder's "
+        "leave-one-take-out chose (the held-out residual variance over the model's, and "
+        "the weights of the deltas and accelerations): auto (the folder's choice, none "
+        "without one) or off.", choices=("auto", "off"),
+        toml=("synthesis", "variance_scale"))
 
     def __post_init__(self):
         for name, setting in SETTINGS.items():

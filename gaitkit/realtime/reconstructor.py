@@ -49,10 +49,10 @@ from gaitkit.synth.windows import as_windows
 __all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir",
            "corpus_windows", "ENGINES", "CALIBRATIONS", "ASSIGNMENTS",
            "phase_features", "step_duration_bounds", "training_step_frames",
-           "calibration_prior"]
+           "calibration_prior", "causal_inputs"]
 
 ENGINES = ("window", "recursive")
-ASSIGNMENTS = ("hard", "soft")
+ASSIGNMENTS = ("auto", "hard", "soft")
 CALIBRATIONS = ("none", "offset", "adaptive")
 
 
@@ -344,6 +344,27 @@ def phase_features(statics) -> np.ndarray:
     return np.hstack([x, d])
 
 
+def causal_inputs(statics, span=1, accels=False) -> np.ndarray:
+    """The mapping's causal input: statics, their causal difference over
+    `span` frames ``(x_t - x_(t-k)) / k`` standing for the delta and, with
+    `accels`, the causal second difference ``x_t - 2 x_(t-1) + x_(t-2)``
+    standing for the acceleration, shape (T, 2n) or (T, 3n).
+
+    Frames before the take's first are taken equal to it (the differences
+    start at 0).  The differences are in units per frame (per frame
+    squared), the scale of the corpus' windows (HCopy's regression deltas,
+    HTS's ``-0.5 0 0.5`` and ``1 -2 1``).  No delay: only past frames.
+    """
+    x = np.asarray(statics, dtype=np.float64)
+    k = int(span)
+    back = lambda j: np.concatenate([np.repeat(x[:1], min(j, len(x)), axis=0),
+                                     x[:max(len(x) - j, 0)]])
+    parts = [x, (x - back(k)) / k]
+    if accels:
+        parts.append(x - 2.0 * back(1) + back(2))
+    return np.hstack(parts)
+
+
 class Reconstructor:
     """Decoder + mapping + state queue + MLPG, one frame at a time.
 
@@ -390,6 +411,17 @@ class Reconstructor:
         shrinkage = o.shrinkage if o.shrinkage >= 0 else float(tuning.get("shrinkage", 0.0))
         causal_deltas = (o.causal_deltas == "on" or o.causal_deltas == "auto"
                          and tuning.get("input_deltas") == "causal" and not input_deltas)
+        # the mapping's other choices: "auto" / 0 are the folder's, else today's
+        shrink_to = o.shrink_to if o.shrink_to != "auto" else str(tuning.get("shrink_to",
+                                                                             "zero"))
+        cond_cov = (o.conditional_covariance if o.conditional_covariance != "auto"
+                    else str(tuning.get("conditional_covariance", "ridge")))
+        causal_span = o.causal_span or int(tuning.get("causal_span", 1))
+        pool_shrinkage = (o.pool_shrinkage if o.pool_shrinkage >= 0
+                          else float(tuning.get("pool_shrinkage", 0.0)))
+        variance_scale = tuning.get("variance_scale") if o.variance_scale == "auto" else None
+        causal_accels = causal_deltas and (o.causal_accels == "on" or o.causal_accels == "auto"
+                                           and bool(tuning.get("causal_accels", False)))
         if causal_deltas and input_deltas:
             raise UsageError("causal_deltas and input_deltas are two ways of giving the "
                              "mapping the input's deltas: choose one")
@@ -400,6 +432,11 @@ class Reconstructor:
         self.settings = o
         self.options = o.as_dict()
         self.shrinkage, self.causal_deltas = shrinkage, causal_deltas   # as resolved
+        self.shrink_to, self.conditional_covariance = shrink_to, cond_cov
+        self.causal_span, self.causal_accels = causal_span, causal_accels
+        self.pool_shrinkage = pool_shrinkage
+        self.assignment = ("soft" if assignment == "soft" or assignment == "auto"
+                           and tuning.get("assignment") == "soft" else "hard")
         n_static, vec_size = manifest.n_static, manifest.vec_size
         if model_set.options.vec_size != vec_size:
             raise GaitkitError(f"the models have vector size {model_set.options.vec_size}, "
@@ -417,7 +454,11 @@ class Reconstructor:
             raise UsageError("input deltas asked for, but the corpus has no deltas")
         self._causal = bool(causal_deltas)
         windows = corpus_windows(manifest)
-        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas or causal_deltas else 1)
+        if causal_accels and n_windows < 3:
+            raise UsageError("causal accelerations asked for, but the corpus has no "
+                             "accelerations")
+        x_dims = stacked_dims(in_static, n_static, 3 if causal_accels else
+                              2 if input_deltas or causal_deltas else 1)
         y_dims = stacked_dims(out_static, n_static, n_windows)
         self.x_dims, self.y_dims = x_dims, y_dims
         # network, decoder: a realtime decoder needs a network without end
@@ -439,13 +480,16 @@ class Reconstructor:
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
         self.mapping = mapping_of_model_set(model_set, map_x, y_dims, feed=o.mixture_mapping,
                                             covariance=covariance, warn=False,
-                                            shrinkage=shrinkage)
+                                            shrinkage=shrinkage, shrink_to=shrink_to,
+                                            conditional_covariance=cond_cov,
+                                            pool_shrinkage=pool_shrinkage,
+                                            variance_scale=variance_scale)
         self._mixture = isinstance(self.mapping, MixtureMapping)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
                                      for j in range(net.n_states)], dtype=np.intp)
-        self._soft = assignment == "soft"
+        self._soft = self.assignment == "soft"
         self._net_labels = [str(m) for m in net.state_model]
         self._net_state_num = np.asarray(net.state_num, dtype=np.intp)
         # synthesis engine
@@ -485,7 +529,7 @@ class Reconstructor:
         self._delta_win = windows[1] if input_deltas else None
         self._in_delay = windows[1].right if input_deltas else 0
         self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else \
-            2 if self._causal else 1
+            max(causal_span, 2 if causal_accels else 1) + 1 if self._causal else 1
         self.delay = self._in_delay + int(lag) + int(future)
         self.reset()
 
@@ -556,7 +600,13 @@ class Reconstructor:
         """
         raw = self._raw
         if self._causal:
-            return [(newest, np.concatenate([raw[-1], raw[-1] - raw[0]]))]
+            # frames before the take's first are the first (causal_inputs)
+            back = lambda j: raw[max(len(raw) - 1 - j, 0)]
+            k = self.causal_span
+            parts = [raw[-1], (raw[-1] - back(k)) / k]
+            if self.causal_accels:
+                parts.append(raw[-1] - 2.0 * back(1) + back(2))
+            return [(newest, np.concatenate(parts))]
         if self._delta_win is None:
             return [(newest, raw[-1])]
         win = self._delta_win
@@ -752,12 +802,42 @@ class Reconstructor:
         outputs, labels, states = self._replay_batched(x)
         return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
 
-    def _replay_batched(self, x):
+    def mapped_take(self, inputs) -> tuple:
+        """The mapped models of a take, as the take-at-a-time replay feeds MLPG
+        (hard assignment, one Gaussian per state).
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (T, input_dim)
+
+        Returns
+        -------
+        states : ndarray of int, shape (T,)
+            The mapping's state of each frame (:meth:`StateMapping.index`).
+        means : ndarray, shape (T, ny)
+            The mapped means of the output statics, deltas and
+            accelerations (window-major).
+        variances : ndarray, shape (T, ny)
+            Their mapped variances (the diagonal of ``S_y|x``).
+        """
+        if self._mixture:
+            raise GaitkitError("mapped_take maps with one Gaussian per state; this mapping "
+                               "is a mixture of regressions")
+        x = self._check_take(inputs)
+        net_states, obs = self._decoded(x)
+        self.reset()
+        s = self._net_to_map[net_states]
+        means, _ = self.mapping.map_sequence(s, obs if self.options["mapping"] else obs[:, :0])
+        return s, means, np.diagonal(self.mapping.covariances, axis1=1, axis2=2)[s]
+
+    def _decoded(self, x):
+        """The decided network states (T,) and the mapping's observations
+        (T, nx) of a whole take (from a reset)."""
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
         if self._causal:
-            obs = phase_features(raw)
+            obs = causal_inputs(raw, self.causal_span, self.causal_accels)
         elif self._delta_win is None:
             obs = raw
         else:
@@ -774,6 +854,11 @@ class Reconstructor:
             if len(decisions) != n:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)
+        return net_states, obs
+
+    def _replay_batched(self, x):
+        net_states, obs = self._decoded(x)
+        n = x.shape[0]
         m = self.mapping
         s = self._net_to_map[net_states]
         if self._mixture:

@@ -52,7 +52,7 @@ __all__ = ["DEFAULT_CONDITIONS", "QUICK_CONDITIONS", "PAPER", "TakeScorer", "rec
 #: The paper's set-up: the exact regression, the decoder on the mapping's
 #: input deciding the best partial path, no step-duration bounds.
 PAPER = {"shrinkage": 0.0, "causal_deltas": "off", "decoder_input": "mapping",
-         "resync": 0.0, "step_bounds": False}
+         "resync": 0.0, "step_bounds": False, "variance_scale": "off", "assignment": "hard"}
 
 #: (name, reconstructor options) -- the rows of the issue's table: the
 #: recipe's defaults (no options: the decoder's recovery, the model folder's
@@ -60,7 +60,8 @@ PAPER = {"shrinkage": 0.0, "causal_deltas": "off", "decoder_input": "mapping",
 DEFAULT_CONDITIONS = (
     ("recipe defaults", {}),
     ("mapping P20 C1 F0 (paper)", PAPER),
-    ("no mapping (state means)", {"mapping": False}),
+    ("no mapping (state means)", {"mapping": False, "variance_scale": "off",
+                                  "assignment": "hard"}),
     ("mapping F2", dict(PAPER, future=2)),
     ("mapping F5", dict(PAPER, future=5)),
     ("mapping P5", dict(PAPER, past=5)),

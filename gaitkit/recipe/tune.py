@@ -12,11 +12,38 @@ as the evaluation scores it (mean geodesic angle of the output joints,
 degrees).  The shrinkage of lowest mean error over the held-out takes is
 the choice.
 
-Each shrinkage is tried with the input statics alone and with their
-causal first differences as the input deltas (no delay).   Only choices
-that add no delay are candidates by default: the input's central deltas
-need the next frame, so with ``allow_delay=True`` they are tried as well
-and the table says how many frames each row delays.
+The candidates are searched in stages, each at the best of the stages
+before it (the table keeps every row and its stage; the choice is the row
+of lowest mean error, so each stage is taken only where it wins):
+
+1. every input set of :data:`INPUT_SETS` at every shrinkage of the grid
+   (ridge, towards zero): the input statics alone, with their causal first
+   differences as the input deltas, with the causal difference over two
+   frames ``(x_t - x_(t-2)) / 2`` instead, and with the first and the
+   second causal differences (deltas and accelerations;
+   :func:`gaitkit.realtime.reconstructor.causal_inputs`), none of which
+   adds delay.  With ``allow_delay=True`` the input's central deltas (one
+   frame of delay: they need the next frame) are tried as well and the
+   table says how many frames each row delays;
+2. the shrinkage's target (:data:`~gaitkit.synth.mapping.SHRINK_TARGETS`:
+   zero, the regression pooled over the states of the state's model, or
+   pooled over every state, itself ridge-shrunk by each value of
+   :data:`POOL_SHRINKAGE_GRID`) and the conditional covariance (the
+   shrunk predictor's residual covariance instead of ``S_yy - A S_xy``);
+3. the mapped variances scaled by the held-out residual variance over the
+   model's, per synthesised dimension (the residuals of the mapped means
+   on the held-out take's frames, with the states the decoder decides;
+   each fold's ratio from the *other* takes' held-out residuals);
+4. the weights of the deltas' and accelerations' variances in MLPG
+   (:data:`DYNAMIC_VARIANCE_GRID`);
+5. the soft state assignment (every state weighted by the decoder's
+   posteriors).
+
+Models with mixture states are mapped with a mixture of regressions,
+which shrinks towards zero with the ridge covariance only: stages 2 and 3
+are left out for them.  The fold statistics are the accumulators of all
+the takes minus the held-out take's (:class:`_StateSums`): no model is
+refitted per fold.
 
 The decoder's calibration prior (:func:`gaitkit.realtime.reconstructor.calibration_prior`,
 per input dimension, from the training takes; in each fold from the other
@@ -39,13 +66,36 @@ from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, State, Stream
 from gaitkit.htk.param import read_param
 from gaitkit.realtime.reconstructor import Reconstructor, calibration_prior
 from gaitkit.recipe.evaluate import TakeScorer, take_style
-from gaitkit.synth.mapping import state_gaussian
+from gaitkit.synth.mapping import SHRINK_TARGETS, state_gaussian
 from gaitkit.train.mixture import MINMIX
 
-__all__ = ["SHRINKAGE_GRID", "choose_shrinkage", "fold_model_set"]
+__all__ = ["SHRINKAGE_GRID", "POOL_SHRINKAGE_GRID", "DYNAMIC_VARIANCE_GRID", "INPUT_SETS", "TUNING_KEYS", "choose_shrinkage",
+           "fold_model_set"]
 
 #: Candidate shrinkages (x the input variances).
-SHRINKAGE_GRID = (0.0, 0.1, 0.3, 1.0, 3.0)
+SHRINKAGE_GRID = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
+
+#: The mapping's candidate inputs without delay: ``(input_deltas, causal_span,
+#: causal_accels)``; False: the statics alone; "causal": the causal
+#: difference over `causal_span` frames as the deltas, and with
+#: `causal_accels` the causal second difference as the accelerations.
+INPUT_SETS = ((False, 1, False), ("causal", 1, False), ("causal", 2, False),
+              ("causal", 1, True))
+
+#: Candidate shrinkages of the pooled target regression (lam_0 of
+#: :func:`gaitkit.synth.mapping.shrunk_regressions`).
+POOL_SHRINKAGE_GRID = (0.3, 1.0, 3.0)
+
+#: Candidate weights of the mapped deltas' and accelerations' variances
+#: (times), relative to the statics'.
+DYNAMIC_VARIANCE_GRID = ((2.0, 1.0), (4.0, 1.0), (2.0, 2.0), (0.5, 1.0), (1.0, 0.5),
+                         (1.0, 2.0))
+
+#: The entries of the choice the model folder's manifest keeps (its
+#: ``tuning``; the reconstructor reads them).
+TUNING_KEYS = ("shrinkage", "input_deltas", "causal_span", "causal_accels", "shrink_to",
+               "pool_shrinkage", "conditional_covariance", "heldout_variance",
+               "dynamic_variance", "variance_scale", "assignment", "delay_frames", "error_deg", "calibration_prior_frames")
 
 
 def _alignments(model_set, manifest, takes):
@@ -176,15 +226,63 @@ def fold_model_set(model_set, takes, alignments, held_out, *, min_frames=None,
     return ModelSet(model_set.options, hmms)
 
 
-def _fold_error(fold, train_mean, shrink, deltas):
-    """The held-out take's error (deg) of one fold ``(models, manifest, scorer,
-    statics)`` with one candidate."""
-    models, manifest, scorer, statics = fold
-    rec = Reconstructor(models, manifest, train_mean=train_mean, shrinkage=shrink,
-                        input_deltas=deltas is True,
-                        causal_deltas="on" if deltas == "causal" else "off")
-    outputs = rec.replay(statics[:, manifest.input_static]).outputs
+def _variance_scale(candidate, heldout, n_out, n_windows):
+    """The mapped variances' scale of a candidate, shape (n_windows * n_out,),
+    or None for none: the held-out residual variance ratio `heldout` (when
+    the candidate takes it) times the candidate's weights of the deltas'
+    and the accelerations' variances."""
+    blocks = np.ones(n_windows)
+    blocks[1:] = candidate["dynamic_variance"][:n_windows - 1]
+    if not candidate["heldout_variance"] and np.all(blocks == 1):
+        return None
+    scale = np.repeat(blocks, n_out)
+    return scale * np.asarray(heldout) if candidate["heldout_variance"] else scale
+
+
+def _reconstructor(fold, train_mean, candidate, heldout=None):
+    """The default reconstructor of one fold ``(models, manifest, scorer, take)``
+    with one candidate (a row of the table without its errors); `heldout`
+    (shape (ny,)): the fold's held-out residual variance ratio, for a
+    candidate that takes it."""
+    models, manifest = fold[0], fold[1]
+    scale = _variance_scale(candidate, heldout, manifest.output_static.size,
+                            len(manifest.blocks))
+    if scale is not None:
+        manifest = dataclasses.replace(manifest, extra={**manifest.extra, "tuning": {
+            **manifest.extra.get("tuning", {}), "variance_scale": scale.tolist()}})
+    deltas = candidate["input_deltas"]
+    return Reconstructor(models, manifest, train_mean=train_mean,
+                         shrinkage=candidate["shrinkage"], input_deltas=deltas is True,
+                         causal_deltas="on" if deltas == "causal" else "off",
+                         causal_span=candidate["causal_span"],
+                         causal_accels="on" if candidate["causal_accels"] else "off",
+                         shrink_to=candidate["shrink_to"],
+                         pool_shrinkage=candidate["pool_shrinkage"],
+                         conditional_covariance=candidate["conditional_covariance"],
+                         variance_scale="off" if scale is None else "auto",
+                         assignment=candidate["assignment"])
+
+
+def _fold_error(fold, train_mean, candidate, heldout=None):
+    """The held-out take's error (deg) of one fold with one candidate
+    (:func:`_reconstructor`)."""
+    rec = _reconstructor(fold, train_mean, candidate, heldout)
+    scorer, full = fold[2], fold[3]
+    statics = full[:, :rec.n_static]
+    outputs = rec.replay(statics[:, rec.in_static]).outputs
     return scorer.score(statics, outputs)["rot_deg"]
+
+
+def _residual_sums(fold, train_mean, candidate):
+    """The held-out take's squared residuals of the mapped means and the
+    mapped variances, each summed over its frames per synthesised
+    dimension, shapes (ny,), (ny,): the states are those the decoder
+    decides (the run-time situation, its errors included)."""
+    rec = _reconstructor(fold, train_mean, candidate)
+    full = fold[3]
+    _, means, variances = rec.mapped_take(full[:, rec.in_static])
+    resid = full[:, rec.y_dims] - means
+    return np.sum(resid ** 2, axis=0), np.sum(variances, axis=0)
 
 
 def _fold_components(mixtures, rows, need):
@@ -219,8 +317,34 @@ def _fold_components(mixtures, rows, need):
     return out
 
 
+def _candidate(stage, lam, inputs, target="zero", pool=0.0, form="ridge"):
+    deltas, span, accels = inputs
+    return {"stage": stage, "shrinkage": float(lam), "input_deltas": deltas,
+            "causal_span": int(span), "causal_accels": bool(accels), "shrink_to": target,
+            "pool_shrinkage": float(pool), "conditional_covariance": form,
+            "heldout_variance": False, "dynamic_variance": [1.0, 1.0], "assignment": "hard",
+            "delay_frames": 1 if deltas is True else 0}
+
+
+def _inputs_of(row):
+    return row["input_deltas"], row["causal_span"], row["causal_accels"]
+
+
+def _mapping_candidates(grid, inputs, targets, pool_grid):
+    """Stage 2's rows at the input set `inputs` (module doc): every shrinkage
+    above 0 towards zero with the residual covariance, and towards each
+    pooled target at every pooled shrinkage."""
+    out = []
+    for lam in (g for g in grid if g > 0):
+        out.append(_candidate(2, lam, inputs, form="residual"))
+        for target in (t for t in targets if t != "zero"):
+            out += [_candidate(2, lam, inputs, target, pool, "residual") for pool in pool_grid]
+    return out
+
+
 def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
-                     allow_delay=False, train_mean=None, progress=None) -> dict:
+                     inputs=INPUT_SETS, targets=SHRINK_TARGETS, allow_delay=False,
+                     train_mean=None, progress=None) -> dict:
     """Leave-one-take-out choice of the mapping's shrinkage (module doc).
 
     Parameters
@@ -230,6 +354,11 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
         The corpus manifest (its ``train`` takes are used).
     corpus_dir : str or os.PathLike
     grid : sequence of float
+    inputs : sequence of (input_deltas, causal_span, causal_accels)
+        The input sets (:data:`INPUT_SETS`); those the corpus cannot give
+        (deltas or accelerations it has not) are left out.
+    targets : sequence of str
+        The shrinkage targets tried (:data:`~gaitkit.synth.mapping.SHRINK_TARGETS`).
     allow_delay : bool
         Also try the input's central deltas (one frame of delay).
     train_mean : array-like, optional
@@ -241,11 +370,12 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     -------
     dict
         ``{"shrinkage": s, "input_deltas": False, "causal" (the input's
-        causal first differences, no delay) or True (central deltas, one
-        frame of delay), "delay_frames": int,
+        causal differences, no delay) or True (central deltas, one frame
+        of delay), "causal_span": k, "causal_accels": bool, "shrink_to":
+        target, "conditional_covariance": form, "delay_frames": int,
         "error_deg": e, "calibration_prior_frames": [n0 per input
-        dimension], "table": [{"shrinkage", "input_deltas",
-        "delay_frames", "error_deg", "per_take"}...], "takes": [...]}``.
+        dimension], "table": [{the same entries, "per_take"}...],
+        "takes": [...]}``.
     """
     corpus_dir = os.fspath(corpus_dir)
     files = manifest.takes_of("train")
@@ -255,42 +385,74 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
     grid = [float(g) for g in grid]
     if not grid or min(grid) < 0:
         raise UsageError(f"the shrinkage grid must be numbers >= 0, got {grid!r}")
+    unknown = sorted(set(targets) - set(SHRINK_TARGETS))
+    if unknown or not targets:
+        raise UsageError(f"shrinkage targets must be among {', '.join(SHRINK_TARGETS)}, "
+                         f"got {list(targets)!r}")
     n_static = manifest.n_static
     takes = [read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
              for f in files]
     alignments = _alignments(model_set, manifest, takes)
     sums = _StateSums(takes, _state_frames(takes, alignments))
     in_static = manifest.input_static
-    candidates = [(s, False) for s in grid]
-    if manifest.vec_size // n_static >= 2:
-        candidates += [(s, "causal") for s in grid]
-        if allow_delay:
-            candidates += [(s, True) for s in grid]
-    errors = np.zeros((len(candidates), len(files)))
+    n_windows = manifest.vec_size // n_static
+    inputs = [tuple(i) for i in inputs] + ([(True, 1, False)] if allow_delay else [])
+    inputs = [i for i in inputs if (not i[0] or n_windows >= 2) and (not i[2] or n_windows >= 3)]
+    single = all(len(sm.mixtures) == 1 for _, _, st in model_set.emitting_states()
+                 for sm in st.streams)
+    folds = []
     for k, f in enumerate(files):
         if progress:
             progress(f.name)
         fold = fold_model_set(model_set, takes, alignments, k, sums=sums)
         others = [(g.name, take_style(g.name, g.style), takes[i][:, :n_static])
                   for i, g in enumerate(files) if i != k]
-        scorer = TakeScorer(manifest, others)
-        statics = takes[k][:, :n_static]
         prior = calibration_prior([s[:, in_static] for _, _, s in others]) if len(others) > 1 \
             else None
         fold_manifest = dataclasses.replace(manifest, extra={
             **manifest.extra, "tuning": {} if prior is None else
             {"calibration_prior_frames": prior.tolist()}})
-        for c, (shrink, deltas) in enumerate(candidates):
-            errors[c, k] = _fold_error((fold, fold_manifest, scorer, statics), train_mean,
-                                       shrink, deltas)
-    mean = errors.mean(axis=1)
-    best = int(np.argmin(mean))
-    table = [{"shrinkage": s, "input_deltas": d, "delay_frames": 1 if d is True else 0,
-              "error_deg": float(mean[c]), "per_take": [float(e) for e in errors[c]]}
-             for c, (s, d) in enumerate(candidates)]
-    return {"shrinkage": candidates[best][0], "input_deltas": candidates[best][1],
-            "delay_frames": 1 if candidates[best][1] is True else 0,
-            "error_deg": float(mean[best]),
+        folds.append((fold, fold_manifest, TakeScorer(manifest, others), takes[k]))
+    table = []
+
+    def run(candidates, heldout=None):
+        for c in candidates:
+            errors = [_fold_error(fold, train_mean, c, None if heldout is None else heldout[k])
+                      for k, fold in enumerate(folds)]
+            table.append(dict(c, error_deg=float(np.mean(errors)),
+                              per_take=[float(e) for e in errors]))
+        # the first of the lowest: the stages' order (simplest input, least
+        # shrinkage, zero target first) breaks ties
+        return min(table, key=lambda row: row["error_deg"])
+
+    def settings(row):
+        return {k: v for k, v in row.items() if k not in ("error_deg", "per_take")}
+
+    # stage 1: the input set and the ridge shrinkage (towards zero)
+    best = run([_candidate(1, lam, i) for i in inputs for lam in grid])
+    heldout = ratio = None
+    if single:
+        # stage 2: at that input set, the target and the covariance form
+        best = run(_mapping_candidates(grid, _inputs_of(best), tuple(targets),
+                                       POOL_SHRINKAGE_GRID))
+        # stage 3: the held-out residual variance (each fold's ratio from
+        # the other takes' held-out residuals: no take scores its own)
+        sums2 = np.array([_residual_sums(fold, train_mean, settings(best)) for fold in folds])
+        r2, var = sums2[:, 0], sums2[:, 1]
+        heldout = [(r2.sum(0) - r2[k]) / (var.sum(0) - var[k]) for k in range(len(folds))]
+        ratio = r2.sum(0) / var.sum(0)
+        best = run([dict(settings(best), stage=3, heldout_variance=True)], heldout)
+    # stage 4: the weights of the dynamic features' variances in MLPG
+    if len(manifest.blocks) >= 2:
+        best = run([dict(settings(best), stage=4, dynamic_variance=list(w))
+                    for w in DYNAMIC_VARIANCE_GRID], heldout)
+    # stage 5: every state weighted by the decoder's posteriors
+    best = run([dict(settings(best), stage=5, assignment="soft")], heldout)
+    chosen = {k: v for k, v in best.items() if k not in ("per_take", "stage")}
+    scale = _variance_scale(chosen, ratio, manifest.output_static.size, len(manifest.blocks))
+    chosen["variance_scale"] = None if scale is None else scale.tolist()
+    chosen["heldout_ratio"] = None if ratio is None else ratio.tolist()
+    return {**chosen,
             "calibration_prior_frames": calibration_prior(
                 [x[:, :n_static][:, in_static] for x in takes]).tolist(),
             "criterion": "mean geodesic angle of the output joints (deg), "

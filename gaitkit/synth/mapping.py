@@ -37,6 +37,32 @@ the identity on means (``mean_y|x = mu_y``, the "average walk"); the
 mapping says so with a :class:`~gaitkit.errors.GaitkitWarning` and
 ``StateMapping.identity``.
 
+Shrinkage
+---------
+The exact regression ``S_yx S_xx^-1`` of a state overfits when the state
+has a few hundred frames.  With ``shrinkage`` lam > 0 each state's
+regression is shrunk, with ``D = diag(S_xx)`` (the state's input
+variances), towards a target regression ``A_0``:
+
+    A = (S_yx + lam A_0 D) (S_xx + lam D)^-1
+
+— the posterior mean of a regression whose prior is centred on ``A_0``
+(ridge regression when ``A_0 = 0``).  lam = 0 is the exact conditional,
+lam -> inf gives ``A_0``.  ``shrink_to`` names the target: ``"zero"``
+(ridge, the mapping pulled towards the state mean), ``"model"`` (the
+regression pooled over the states of the state's model: ``A_0 = mean_s
+S_yx,s (mean_s S_xx,s + lam_0 D_pool)^-1``, the states weighted equally,
+their within-state covariances pooled, itself ridge-shrunk by
+``pool_shrinkage`` lam_0) or ``"all"`` (pooled over every state).
+
+The conditional covariance that goes with a shrunk regression
+(``conditional_covariance``): ``"ridge"`` keeps ``S_yy - A S_xy`` (the
+exact conditional at lam = 0; for a zero target larger than the residual
+covariance by ``lam A D A^T``); ``"residual"`` is the covariance of what
+the shrunk predictor leaves, ``S_yy - A S_xy - S_yx A^T + A S_xx A^T``,
+positive definite for any ``A`` (a pooled target needs it: the ridge form
+may then lose definiteness).
+
 States with several mixture components (or streams) are reduced as HMGenS
 does: per stream the component of largest weight, streams concatenated
 (block-diagonal).  The mixture of regressions over every component, each
@@ -51,10 +77,73 @@ import warnings
 import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
-from gaitkit.hmm.gaussian import conditional
+# the covariance inverted once per Gaussian (the tuning builds many mappings
+# over one model set)
+from gaitkit.hmm.gaussian import _covariance, conditional
 from gaitkit.hmm.model import Gaussian
 
-__all__ = ["StateMapping", "stacked_dims", "state_gaussian"]
+__all__ = ["StateMapping", "stacked_dims", "state_gaussian", "SHRINK_TARGETS",
+           "CONDITIONAL_COVARIANCES", "shrunk_regressions"]
+
+#: What a state's regression is shrunk towards (module doc).
+SHRINK_TARGETS = ("zero", "model", "all")
+#: The conditional covariance of a shrunk regression (module doc).
+CONDITIONAL_COVARIANCES = ("ridge", "residual")
+
+
+def shrunk_regressions(s_xx, s_yx, s_yy, shrinkage, groups=None, *, residual=False,
+                       pool_shrinkage=0.0):
+    """Every state's regression shrunk towards its group's pooled regression.
+
+    Parameters
+    ----------
+    s_xx : ndarray, shape (S, nx, nx)
+    s_yx : ndarray, shape (S, ny, nx)
+    s_yy : ndarray, shape (S, ny, ny)
+        Each state's covariance blocks.
+    shrinkage : float, >= 0
+        lam (times each state's input variances ``diag(S_xx)``).
+    groups : array-like of int, shape (S,), optional
+        The pooling group of each state; None: the target is zero (ridge).
+    residual : bool
+        The residual covariance of the shrunk predictor, ``[-A I] S [-A
+        I]^T``, instead of ``S_yy - A S_xy``.
+    pool_shrinkage : float, >= 0
+        Ridge shrinkage of the pooled regression itself, lam_0: ``A_0 =
+        S_yx,pool (S_xx,pool + lam_0 diag(S_xx,pool))^-1`` (0: the exact
+        pooled regression).
+
+    Returns
+    -------
+    regressions : ndarray, shape (S, ny, nx)
+        ``A_s = (S_yx,s + lam A_0 D_s) (S_xx,s + lam D_s)^-1``.
+    covariances : ndarray, shape (S, ny, ny), symmetric
+    """
+    s_xx, s_yx, s_yy = (np.asarray(a, dtype=np.float64) for a in (s_xx, s_yx, s_yy))
+    if not shrinkage >= 0:
+        raise GaitkitError(f"shrinkage must be >= 0, got {shrinkage!r}")
+    if not pool_shrinkage >= 0:
+        raise GaitkitError(f"pool_shrinkage must be >= 0, got {pool_shrinkage!r}")
+    lam = float(shrinkage)
+    d = np.diagonal(s_xx, axis1=1, axis2=2)                      # (S, nx)
+    target = np.zeros_like(s_yx)
+    if groups is not None and lam:
+        groups = np.asarray(groups, dtype=np.intp)
+        for g in np.unique(groups):
+            rows = groups == g
+            pooled_xx, pooled_yx = s_xx[rows].mean(axis=0), s_yx[rows].mean(axis=0)
+            pooled_xx = pooled_xx + pool_shrinkage * np.diag(np.diag(pooled_xx))
+            target[rows] = np.linalg.solve(pooled_xx, pooled_yx.T).T
+    lhs = s_xx + lam * d[:, None, :] * np.eye(d.shape[1])
+    rhs = s_yx + lam * target * d[:, None, :]
+    # A = rhs lhs^-1 (lhs symmetric), solved rather than inverted
+    a = np.swapaxes(np.linalg.solve(lhs, np.swapaxes(rhs, 1, 2)), 1, 2)
+    a_syx = a @ np.swapaxes(s_yx, 1, 2)
+    if residual:
+        cov = s_yy - a_syx - np.swapaxes(a_syx, 1, 2) + a @ s_xx @ np.swapaxes(a, 1, 2)
+    else:
+        cov = s_yy - a_syx
+    return a, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
 
 def stacked_dims(static_columns, n_static, windows=3) -> np.ndarray:
@@ -190,6 +279,22 @@ class StateMapping(StateTable):
         Ridge shrinkage of every state's regression (see
         :func:`gaitkit.hmm.gaussian.conditional`): 0 is the paper's exact
         conditional.
+    shrink_to : {"zero", "model", "all"}, default "zero"
+        The regression the shrinkage pulls towards (module doc); "model"
+        pools over the states whose labels share their first item (the
+        model name of ``(model name, state number)``).
+    conditional_covariance : {"ridge", "residual"}, default "ridge"
+        The covariance that goes with the shrunk regression (module doc);
+        a pooled target takes "residual" whatever is asked (the ridge form
+        may not be positive definite).
+    pool_shrinkage : float, default 0
+        Ridge shrinkage of the pooled target regression (lam_0 of
+        :func:`shrunk_regressions`).
+    variance_scale : array-like, shape (ny,), optional
+        Every state's conditional variance of each synthesised dimension
+        times this (correlations kept): e.g. the held-out residual
+        variance over the model's, as the tuning measures it
+        (:mod:`gaitkit.recipe.tune`).
 
     Attributes
     ----------
@@ -212,7 +317,8 @@ class StateMapping(StateTable):
 
     def __init__(self, gaussians, x_dims, y_dims, *, covariance="diag",
                  diag_precision="variance", labels=None, warn=True, condition=True,
-                 shrinkage=0.0):
+                 shrinkage=0.0, shrink_to="zero", conditional_covariance="ridge",
+                 pool_shrinkage=0.0, variance_scale=None):
         gaussians = list(gaussians)
         if not gaussians:
             raise GaitkitError("a mapping needs at least one state")
@@ -221,6 +327,13 @@ class StateMapping(StateTable):
         if diag_precision not in ("variance", "precision"):
             raise GaitkitError(f"diag_precision must be 'variance' or 'precision', "
                                f"got {diag_precision!r}")
+        if shrink_to not in SHRINK_TARGETS:
+            raise GaitkitError(f"shrink_to must be one of {', '.join(SHRINK_TARGETS)}, "
+                               f"got {shrink_to!r}")
+        if conditional_covariance not in CONDITIONAL_COVARIANCES:
+            raise GaitkitError(f"conditional_covariance must be one of "
+                               f"{', '.join(CONDITIONAL_COVARIANCES)}, got "
+                               f"{conditional_covariance!r}")
         x_dims = np.asarray(x_dims, dtype=np.intp).ravel()
         y_dims = np.asarray(y_dims, dtype=np.intp).ravel()
         if np.intersect1d(x_dims, y_dims).size:
@@ -245,14 +358,35 @@ class StateMapping(StateTable):
         self.mu_y = np.empty((S, ny))
         self.condition = bool(condition)
         self.shrinkage = float(shrinkage)
-        for s, g in enumerate(gaussians):
-            cond = conditional(g, x_dims if condition else [], y_dims, shrinkage)
-            a = cond.regression if condition else np.zeros((ny, nx))
-            self.regressions[s] = a
-            self.offsets[s] = cond.mu_y - a @ g.mean[x_dims]
-            self.covariances[s] = cond.covariance
-            self.mu_x[s], self.mu_y[s] = g.mean[x_dims], cond.mu_y
+        if not pool_shrinkage >= 0:
+            raise GaitkitError(f"pool_shrinkage must be >= 0, got {pool_shrinkage!r}")
+        self.pool_shrinkage = float(pool_shrinkage)
+        pooled = shrink_to != "zero" and self.shrinkage > 0
+        self.shrink_to = shrink_to if self.shrinkage > 0 else "zero"
+        self.conditional_covariance = "residual" if pooled else conditional_covariance
+        full = [g.is_full for g in gaussians]
+        if condition and nx and any(full) and (pooled or conditional_covariance == "residual"):
+            self._shrunk(gaussians, full)
+        else:
+            for s, g in enumerate(gaussians):
+                cond = conditional(g, x_dims if condition else [], y_dims, shrinkage)
+                a = cond.regression if condition else np.zeros((ny, nx))
+                self.regressions[s] = a
+                self.offsets[s] = cond.mu_y - a @ g.mean[x_dims]
+                self.covariances[s] = cond.covariance
+                self.mu_x[s], self.mu_y[s] = g.mean[x_dims], cond.mu_y
         self.identity = not np.any(self.regressions)
+        self.variance_scale = None
+        if variance_scale is not None:
+            scale = np.asarray(variance_scale, dtype=np.float64)
+            if scale.shape != (ny,) or not np.all(np.isfinite(scale) & (scale > 0)):
+                raise GaitkitError(f"variance_scale must be {ny} positive numbers (one per "
+                                   f"synthesised dimension), got shape {scale.shape}")
+            # S C S with S = diag(sqrt(scale)): the variances times the
+            # scale, the correlations kept
+            root = np.sqrt(scale)
+            self.covariances = self.covariances * root[:, None] * root[None, :]
+            self.variance_scale = scale
         if covariance == "full":
             prec = np.linalg.inv(self.covariances)
             self.precisions = 0.5 * (prec + np.swapaxes(prec, 1, 2))
@@ -272,6 +406,37 @@ class StateMapping(StateTable):
             warnings.warn("the models have no covariance between observed and synthesised "
                           "dimensions (diagonal covariances?): the mapping is the identity on "
                           "means, every frame gets its state's mean", GaitkitWarning, stacklevel=2)
+
+    def _shrunk(self, gaussians, full):
+        """Regressions and covariances of :func:`shrunk_regressions` (the full
+        states; a diagonal one keeps its zero regression, and takes no part
+        in the pooling)."""
+        xi, yi = self.x_dims, self.y_dims
+        rows = np.flatnonzero(full)
+        covs = [_covariance(gaussians[s]) for s in rows]
+        groups = None
+        if self.shrink_to == "model":
+            names = [lab[0] if isinstance(lab, tuple) else None for lab in self.labels]
+            keys = {}
+            groups = [keys.setdefault(names[s], len(keys)) for s in rows]
+        elif self.shrink_to == "all":
+            groups = np.zeros(rows.size, dtype=np.intp)
+        a, c = shrunk_regressions(np.array([c[np.ix_(xi, xi)] for c in covs]),
+                                  np.array([c[np.ix_(yi, xi)] for c in covs]),
+                                  np.array([c[np.ix_(yi, yi)] for c in covs]),
+                                  self.shrinkage, groups,
+                                  residual=self.conditional_covariance == "residual",
+                                  pool_shrinkage=self.pool_shrinkage)
+        k = 0
+        for s, g in enumerate(gaussians):
+            self.mu_x[s], self.mu_y[s] = g.mean[xi], g.mean[yi]
+            if full[s]:
+                self.regressions[s], self.covariances[s] = a[k], c[k]
+                k += 1
+            else:
+                self.regressions[s] = 0.0
+                self.covariances[s] = np.diag(g.variance[yi])
+            self.offsets[s] = self.mu_y[s] - self.regressions[s] @ self.mu_x[s]
 
     def map(self, state_index, x):
         """The mapped model of one frame.

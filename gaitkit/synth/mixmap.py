@@ -100,9 +100,10 @@ class MixtureMapping(StateTable):
         (:func:`~gaitkit.synth.mapping.stacked_dims`).
     feed : {"moment", "best"}
         What MLPG gets per frame (module doc).
-    covariance, diag_precision, condition, shrinkage
+    covariance, diag_precision, condition, shrinkage, variance_scale
         As for :class:`~gaitkit.synth.mapping.StateMapping`, applied to
-        every component.  With ``condition=False`` (or no observed
+        every component (the variance scale to each component's
+        conditional covariance).  With ``condition=False`` (or no observed
         dimension) the posteriors are the weights.
     labels : sequence, optional
         A label per state (e.g. ``(model name, state number)``).
@@ -123,7 +124,8 @@ class MixtureMapping(StateTable):
     state_pdf = staticmethod(state_components)
 
     def __init__(self, states, x_dims, y_dims, *, feed="moment", covariance="diag",
-                 diag_precision="variance", labels=None, condition=True, shrinkage=0.0):
+                 diag_precision="variance", labels=None, condition=True, shrinkage=0.0,
+                 variance_scale=None):
         states = [list(s) for s in states]
         if not states:
             raise GaitkitError("a mapping needs at least one state")
@@ -150,7 +152,8 @@ class MixtureMapping(StateTable):
         # every per-component product once: the conditional of each component
         self.components = StateMapping(flat, x_dims, y_dims, covariance=covariance,
                                        diag_precision=diag_precision, warn=False,
-                                       condition=condition, shrinkage=shrinkage)
+                                       condition=condition, shrinkage=shrinkage,
+                                       variance_scale=variance_scale)
         c = self.components
         self.covariance, self.diag_precision = covariance, diag_precision
         self.x_dims, self.y_dims = c.x_dims, c.y_dims
@@ -416,7 +419,9 @@ def mapping_of_model_set(model_set, x_dims, y_dims, *, feed="moment", **kwargs):
         component).
     **kwargs
         Passed on (``covariance``, ``diag_precision``, ``shrinkage``,
-        ``condition``, ``labels``, and ``warn`` for a StateMapping).
+        ``condition``, ``labels``, and ``warn``, ``shrink_to``,
+        ``pool_shrinkage`` and ``conditional_covariance`` for a
+        StateMapping; a MixtureMapping takes only their defaults).
 
     Returns
     -------
@@ -431,5 +436,14 @@ def mapping_of_model_set(model_set, x_dims, y_dims, *, feed="moment", **kwargs):
     if single or feed == "heaviest":
         return StateMapping.from_model_set(model_set, x_dims, y_dims, **kwargs)
     kwargs.pop("warn", None)
+    # a mixture of regressions shrinks each component's towards zero
+    # (ridge); the pooled targets are the single-Gaussian mapping's
+    if kwargs.pop("shrink_to", "zero") != "zero" and kwargs.get("shrinkage"):
+        raise GaitkitError("a mapping of mixture states shrinks towards zero only "
+                           "(shrink_to zero, or mixture_mapping heaviest)")
+    kwargs.pop("pool_shrinkage", None)
+    if kwargs.pop("conditional_covariance", "ridge") != "ridge":
+        raise GaitkitError("a mapping of mixture states takes the ridge conditional "
+                           "covariance only (or mixture_mapping heaviest)")
     return MixtureMapping.from_model_set(model_set, x_dims, y_dims, feed=feed, **kwargs)
 
