@@ -35,18 +35,44 @@ def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
     result, manifest = tuned
     errors = [row["error_deg"] for row in result["table"]]
     best = result["table"][int(np.argmin(errors))]
-    assert result["shrinkage"] == best["shrinkage"]
+    for key in ("shrinkage", "input_deltas", "causal_span", "causal_accels", "shrink_to",
+                "pool_shrinkage", "conditional_covariance", "heldout_variance",
+                "dynamic_variance", "assignment"):
+        assert result[key] == best[key], key
     assert result["error_deg"] == pytest.approx(min(errors), rel=1e-12)
     n_train = len(manifest.takes_of("train"))
     assert all(len(row["per_take"]) == n_train for row in result["table"])
-    # statics alone and with their causal differences; no delay unless asked for
-    assert {row["input_deltas"] for row in result["table"]} == {False, "causal"}
+    # stage 1: every input set without delay at every shrinkage; no delay unless asked for
+    stage1 = [row for row in result["table"] if row["stage"] == 1]
+    assert {(r["input_deltas"], r["causal_span"], r["causal_accels"]) for r in stage1} == {
+        (False, 1, False), ("causal", 1, False), ("causal", 2, False), ("causal", 1, True)}
+    assert len(stage1) == 4 * 3 and {r["stage"] for r in result["table"]} == {1, 2, 3, 4, 5}
     assert result["delay_frames"] == 0 and result["input_deltas"] in (False, "causal")
     # the tiny walker corpus (the synthetic walker's seed 0): the exact
     # regression with the causal differences; heavy shrinkage is worse
-    assert (result["shrinkage"], result["input_deltas"]) == (0.0, "causal")
-    by = {(row["shrinkage"], row["input_deltas"]): row["error_deg"] for row in result["table"]}
-    assert by[(100.0, False)] > by[(0.0, False)]
+    by = {(row["shrinkage"], row["input_deltas"], row["causal_span"], row["causal_accels"]):
+          row["error_deg"] for row in stage1}
+    assert min(by, key=by.get) == (0.0, "causal", 1, False)
+    assert by[(100.0, False, 1, False)] > by[(0.0, False, 1, False)]
+    # stage 2 at that input set: shrunk towards the model's pooled regression
+    # the mapping errs less than shrunk towards zero, at every shrinkage
+    stage2 = [row for row in result["table"] if row["stage"] == 2]
+    for lam in (1.0, 100.0):
+        zero = [r["error_deg"] for r in stage2 if r["shrinkage"] == lam
+                and r["shrink_to"] == "zero"]
+        model = [r["error_deg"] for r in stage2 if r["shrinkage"] == lam
+                 and r["shrink_to"] == "model"]
+        assert len(zero) == 1 and len(model) == 3 and max(model) < zero[0]
+    # then the held-out residual variance and the deltas' weight win, the
+    # soft assignment does not
+    assert (result["shrinkage"], result["shrink_to"], result["heldout_variance"],
+            result["dynamic_variance"], result["assignment"]) == (
+        0.0, "zero", True, [4.0, 1.0], "hard")
+    ny = 3 * manifest.output_static.size
+    scale = np.asarray(result["variance_scale"])
+    assert scale.shape == (ny,) and np.all(scale > 0)
+    np.testing.assert_allclose(scale, np.repeat([1.0, 4.0, 1.0], ny // 3)
+                               * np.asarray(result["heldout_ratio"]), rtol=1e-12)
 
 
 def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
@@ -57,6 +83,17 @@ def test_the_trainer_records_the_choice_and_the_reconstructor_uses_it(tiny):
     assert manifest.extra["tuning"]["shrinkage"] == table["shrinkage"]
     rec = Reconstructor(model_set, manifest, train_mean=stats.mean)
     assert rec.shrinkage == table["shrinkage"] and rec.options["shrinkage"] < 0
+    assert (rec.shrink_to, rec.conditional_covariance, rec.causal_span, rec.causal_accels,
+            rec.pool_shrinkage, rec.assignment) == (
+        table["shrink_to"], table["conditional_covariance"], table["causal_span"],
+        table["causal_accels"], table["pool_shrinkage"], table["assignment"])
+    scale = table["variance_scale"]
+    if scale is None:
+        assert rec.mapping.variance_scale is None
+    else:
+        np.testing.assert_allclose(rec.mapping.variance_scale, scale, rtol=1e-12)
+    assert Reconstructor(model_set, manifest, variance_scale="off").mapping.variance_scale \
+        is None
     # --shrinkage stays an override
     assert Reconstructor(model_set, manifest, shrinkage=0.5).shrinkage == 0.5
 

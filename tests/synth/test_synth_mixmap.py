@@ -260,3 +260,17 @@ def test_state_components_of_streams():
         state_components(mixed)
     defunct = State([Stream([Mixture(0.0, g), Mixture(1.0, g)])])
     assert len(state_components(defunct)) == 1
+
+
+def test_mixture_mapping_shrinks_towards_zero_only_and_scales_each_component():
+    ms = model_set_of([[C1, C2]], 2)
+    with pytest.raises(GaitkitError, match="shrinks towards zero only"):
+        mapping_of_model_set(ms, [0], [1], shrinkage=1.0, shrink_to="model")
+    with pytest.raises(GaitkitError, match="ridge conditional covariance only"):
+        mapping_of_model_set(ms, [0], [1], conditional_covariance="residual")
+    plain = mapping_of_model_set(ms, [0], [1])
+    scaled = mapping_of_model_set(ms, [0], [1], variance_scale=[3.0])
+    # the components' conditional variances: 1 - 0.25 and 1, times 3
+    np.testing.assert_allclose(scaled.components.covariances[:, 0, 0], [2.25, 3.0], rtol=1e-12)
+    np.testing.assert_allclose(scaled.components.regressions, plain.components.regressions,
+                               rtol=1e-12)
