@@ -357,8 +357,11 @@ def causal_inputs(statics, span=1, accels=False) -> np.ndarray:
     """
     x = np.asarray(statics, dtype=np.float64)
     k = int(span)
-    back = lambda j: np.concatenate([np.repeat(x[:1], min(j, len(x)), axis=0),
-                                     x[:max(len(x) - j, 0)]])
+
+    def back(j):
+        """The take `j` frames back, shape (T, n)."""
+        return np.concatenate([np.repeat(x[:1], min(j, len(x)), axis=0),
+                               x[:max(len(x) - j, 0)]])
     parts = [x, (x - back(k)) / k]
     if accels:
         parts.append(x - 2.0 * back(1) + back(2))
@@ -601,11 +604,10 @@ class Reconstructor:
         raw = self._raw
         if self._causal:
             # frames before the take's first are the first (causal_inputs)
-            back = lambda j: raw[max(len(raw) - 1 - j, 0)]
-            k = self.causal_span
-            parts = [raw[-1], (raw[-1] - back(k)) / k]
+            n, k = len(raw), self.causal_span
+            parts = [raw[-1], (raw[-1] - raw[max(n - 1 - k, 0)]) / k]
             if self.causal_accels:
-                parts.append(raw[-1] - 2.0 * back(1) + back(2))
+                parts.append(raw[-1] - 2.0 * raw[max(n - 2, 0)] + raw[max(n - 3, 0)])
             return [(newest, np.concatenate(parts))]
         if self._delta_win is None:
             return [(newest, raw[-1])]

@@ -77,6 +77,7 @@ import warnings
 import numpy as np
 
 from gaitkit.errors import GaitkitError, GaitkitWarning
+
 # the covariance inverted once per Gaussian (the tuning builds many mappings
 # over one model set)
 from gaitkit.hmm.gaussian import _covariance, conditional

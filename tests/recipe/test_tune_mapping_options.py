@@ -6,11 +6,10 @@ import warnings
 
 import numpy as np
 import pytest
+from tiny_recipe import tiny_recipe_fixture
 
 from gaitkit.errors import GaitkitWarning, UsageError
 from gaitkit.realtime.reconstructor import Reconstructor, causal_inputs, load_model_dir
-
-from tiny_recipe import tiny_recipe_fixture
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +78,7 @@ def test_the_mapped_take_is_what_the_replay_feeds_mlpg(tiny, loaded):
 
 
 def test_the_options_are_checked(loaded):
-    model_set, manifest, stats = loaded
+    model_set, manifest, _ = loaded
     with pytest.raises(UsageError, match="causal_span must be within"):
         Reconstructor(model_set, manifest, causal_span=-1)
     with pytest.raises(UsageError, match=r"unknown shrink_to .mean. \(choose auto, zero, model, all\)"):
