@@ -275,9 +275,13 @@ def test_evaluate_quick_writes_json_and_text(tiny, tmp_path):
 
 
 def test_evaluate_takes_the_recipes_synthesis_settings(tiny, tmp_path):
-    # with mapping off in the recipe, the "recipe defaults" row is the state
-    # means too (the paper row decodes with the paper's decoder)
+    # with mapping off in the recipe (and the folder's variance scale and
+    # soft assignment, which the baseline does not take), the "recipe
+    # defaults" row is the state means too (the paper row decodes with the
+    # paper's decoder)
     recipe = write_recipe(tmp_path / "r.toml", "[synthesis]\nmapping = false\n"
+                                               "variance_scale = \"off\"\n"
+                                               "assignment = \"hard\"\n"
                                                "[evaluate]\nbaselines = false\n")
     js = tmp_path / "e.json"
     ok(run("-q", "evaluate", tiny.models, tiny.corpus, "--quick", "--config", recipe,
