@@ -54,7 +54,7 @@ from gaitkit.htk.mmf import read_mmf
 from gaitkit.htk.param import read_param
 from gaitkit.recipe.cluster import InProcessEngine
 from gaitkit.recipe.config import config_digest, load_config
-from gaitkit.recipe.tune import INPUT_SETS, SHRINKAGE_GRID, TUNING_KEYS, choose_shrinkage
+from gaitkit.recipe.tune import SHRINKAGE_GRID, TUNING_KEYS, choose_shrinkage
 from gaitkit.synth import hmgens
 from gaitkit.synth.hmgens import HMGenSOptions
 from gaitkit.train import hcompv, herest, hinit, hrest
@@ -680,8 +680,7 @@ def train_models(corpus_dir, model_dir, config=None, *, force=False, progress=No
         report["log_prob_per_frame"] = rounds[-1].log_prob_per_frame
     train_stats = _train_stats(corpus_dir, train)
     tuning_path = j("tuning.json")
-    tune_key = stages.key("tune", [list(SHRINKAGE_GRID), "calibration_prior",
-                                   [list(i) for i in INPUT_SETS], "shrink_to"],
+    tune_key = stages.key("tune", [list(SHRINKAGE_GRID), "calibration_prior"],
                           [final_model] + params)
     if stages.done("tune", tune_key, [tuning_path]):
         with open(tuning_path, encoding="utf-8") as f:
