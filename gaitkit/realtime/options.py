@@ -266,6 +266,12 @@ class ReconstructorOptions:
     calibration_seconds: float = _setting(
         2.0, "Seconds the calibration averages over.", low=0.05, high=600.0, units="s",
         toml=("synthesis", "calibration_seconds"))
+    state_timing: str = _setting(
+        "decoder", "The state inside the decoded step: decoder (the decoder's own), duration "
+        "(timed by the frames since the step began, the states' expected durations and the "
+        "performer's tempo) or blend (the decoder's posteriors times that timing's prior); "
+        "no delay.", choices=("decoder", "duration", "blend"),
+        toml=("decode", "state_timing"))
 
     def __post_init__(self):
         for name, setting in SETTINGS.items():

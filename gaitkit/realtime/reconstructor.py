@@ -9,7 +9,10 @@ the corpus manifest's ``mask.input_static``):
    ``DELTAWINDOW``; they need ``DELTAWINDOW`` frames of the future, so they
    add that delay);
 3. the online decoder (:class:`gaitkit.decode.online.OnlineDecoder`) decides
-   the model and state from the observed dimensions only;
+   the model and state from the observed dimensions only; the state inside
+   the decided step may be timed again by the frames since the step began
+   and the tempo (:class:`gaitkit.decode.timing.StateTimer`, the
+   ``state_timing`` option);
 4. the covariance-based mapping (:class:`gaitkit.synth.mapping.StateMapping`)
    turns that state's Gaussian into the model of the output statics,
    deltas and accelerations given the input frame (a state with several
@@ -37,6 +40,7 @@ from gaitkit.corpus.manifest import Manifest
 from gaitkit.corpus.modeldir import ModelDir
 from gaitkit.decode.network import named as named_network
 from gaitkit.decode.online import OnlineDecoder
+from gaitkit.decode.timing import StateTimer
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh
@@ -344,6 +348,19 @@ def phase_features(statics) -> np.ndarray:
     return np.hstack([x, d])
 
 
+def _state_timer(network, model_set, step_frames, mode) -> StateTimer:
+    """The state timing of the reconstructor's decisions: the training
+    steps' median per model as the tempo's prior (without training steps,
+    the models' expected durations)."""
+    names = sorted({str(m) for m in network.state_model})
+    prior = {m: float(np.median(v)) for m, v in step_frames.items() if m in names}
+    for m in names:
+        if m not in prior:
+            a = np.diag(np.asarray(model_set[m].trans_mat, dtype=np.float64))[1:-1]
+            prior[m] = float(np.sum(1.0 / np.maximum(1.0 - a, 1e-6)))
+    return StateTimer(network, prior, mode=mode)
+
+
 class Reconstructor:
     """Decoder + mapping + state queue + MLPG, one frame at a time.
 
@@ -456,6 +473,8 @@ class Reconstructor:
             self.engine = RecursiveMLPG(windows, out_static.size, future)
         else:
             self.engine = RecursiveFullMLPG(windows, out_static.size, future)
+        # the state inside each decided step (state_timing)
+        self.timer = _state_timer(net, model_set, self.step_frames, o.state_timing)
         # calibration
         target = None
         if train_mean is not None:
@@ -502,6 +521,7 @@ class Reconstructor:
     def reset(self) -> None:
         """Start a new take."""
         self.decoder.reset()
+        self.timer.reset()
         self.engine.reset()
         self.calibration.reset()
         self.frames_in = 0
@@ -608,14 +628,21 @@ class Reconstructor:
         w = np.bincount(self._net_to_map, weights=post, minlength=self.mapping.n_states)
         return w / w.sum()
 
+    def _timed(self, d):
+        """A decoder decision as the reconstructor's decision tuple, its state
+        inside the step timed (:class:`gaitkit.decode.timing.StateTimer`)."""
+        j = self.timer.push(d.index, self.decoder.posterior(d.frame)
+                            if self.timer.mode == "blend" else None)
+        return (d.frame, d.label, int(self._net_state_num[j]), d.score, j,
+                self._obs.pop(d.frame), self._state_weights(d.frame))
+
     def _decide(self, observed):
         decisions = []
         for f, x in observed:
             self._obs[f] = x
             d = self.decoder.push(self._phase_obs.pop(f) if self._phase else x)
             if d is not None:
-                decisions.append((d.frame, d.label, d.state, d.score, d.index,
-                                  self._obs.pop(d.frame), self._state_weights(d.frame)))
+                decisions.append(self._timed(d))
         return decisions
 
     def push(self, frame) -> list:
@@ -659,8 +686,7 @@ class Reconstructor:
         if self._in_delay:
             frames += self._synthesise(self._decide(self._observed(self.frames_in - 1,
                                                                    final=True)))
-        decisions = [(d.frame, d.label, d.state, d.score, d.index, self._obs.pop(d.frame),
-                      self._state_weights(d.frame)) for d in self.decoder.flush()]
+        decisions = [self._timed(d) for d in self.decoder.flush()]
         frames += self._synthesise(decisions)
         frames += self._emit(self.engine.flush())
         return frames
@@ -746,7 +772,8 @@ class Reconstructor:
         # set once at start-up (every gaitkit command does it, --threads;
         # a script calls gaitkit.blas.use_threads).
         wall = time.perf_counter()
-        if stream or timed or self._soft or x.shape[0] == 0:
+        # the blend timing needs each frame's posteriors, as they come
+        if stream or timed or self._soft or self.timer.mode == "blend" or x.shape[0] == 0:
             outputs, labels, states, times = self._stream(x, timed=timed)
             return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
         outputs, labels, states = self._replay_batched(x)
@@ -774,6 +801,7 @@ class Reconstructor:
             if len(decisions) != n:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)
+        net_states = self.timer.run(net_states)
         m = self.mapping
         s = self._net_to_map[net_states]
         if self._mixture:
