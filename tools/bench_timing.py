@@ -85,6 +85,29 @@ def duration_sources(model_set, manifest, corpus_dir, net, scorer):
             "HRest -g": {m: state_durations(model_set[m], segments[m])[:, 0] for m in names}}
 
 
+def step_shares(states, net):
+    """Per complete step of a state path (not a take's first or last): the
+    share of the step each state of its model takes, shape (n_steps, E)."""
+    num = np.asarray(net.state_num)
+    out = []
+    steps = steps_of(states, net)
+    for a, b in steps[1:-1]:
+        c = np.bincount(num[states[a:b]] - 2, minlength=int(num.max()) - 1)
+        out.append(c / c.sum())
+    return out
+
+
+def boundary_offsets(ref, dec, net):
+    """For every step boundary of `ref`, the nearest step boundary of `dec`
+    minus it, frames (> 0: the decoder changes step later)."""
+    rb = np.array([a for a, _ in steps_of(ref, net)[1:]])
+    db = np.array([a for a, _ in steps_of(dec, net)[1:]])
+    if not rb.size or not db.size:
+        return []
+    near = db[np.abs(db[None, :] - rb[:, None]).argmin(axis=1)]
+    return list(near - rb)
+
+
 def map_states(rec, x, net_states):
     """The reconstructor's hard-assignment mapping and MLPG driven by given
     network states (what :meth:`Reconstructor.replay` does after deciding)."""
@@ -121,6 +144,10 @@ def bench(model_dir, corpus_dir, options):
     timers = {k: StateTimer(net, prior, "duration", state_durations=d) for k, d in sources.items()}
     take_scorer = E.TakeScorer(manifest, E.load_takes(corpus_dir, manifest, "train"))
     rows = {}
+    train_shares, test_shares, offsets = [], [], []
+    for f in manifest.takes_of("train"):
+        data = read_param(manifest.param_path(corpus_dir, f)).data.astype(np.float64)
+        train_shares += step_shares(decode(net, data, scorer=scorer).states, net)
 
     def add(key, take, states, ref, y, s):
         r = rows.setdefault(key, {"agree": [], "model": [], "rot": {}})
@@ -139,7 +166,9 @@ def bench(model_dir, corpus_dir, options):
             states = np.array([index_of[(lab, int(n))] for lab, n in zip(res.labels, res.states)])
             if mode == "decoder":
                 dec_states = states
+                offsets += boundary_offsets(ref, states, net)
             add(f"state_timing {mode}", name, states, ref, res.outputs, s)
+        test_shares += step_shares(ref, net)
         add("offline all-dims alignment", name, ref, ref, map_states(rec, x, ref), s)
         for k, timer in timers.items():
             add(f"true steps, timed by {k}", name, timer.run(ref), ref,
@@ -153,14 +182,31 @@ def bench(model_dir, corpus_dir, options):
                     "model_agree_pct": 100 * float(np.concatenate(r["model"]).mean()),
                     "rot_deg": float(np.mean(list(r["rot"].values()))) if r["rot"] else None,
                     "rot_per_take": r["rot"]}
-    return out
+    shares = {}
+    for key, v in (("train", train_shares), ("test", test_shares)):
+        cum = np.cumsum(v, axis=1)[:, :-1]
+        shares[key] = {"mean": np.mean(v, axis=0).tolist(), "boundary_sd": cum.std(axis=0).tolist()}
+    off = np.asarray(offsets, dtype=np.float64)
+    diagnostics = {"state_shares": shares,
+                   "boundary_offset": {"median_abs": float(np.median(np.abs(off))),
+                                       "mean": float(off.mean()),
+                                       "within_1": float(np.mean(np.abs(off) <= 1))}}
+    return out, diagnostics
 
 
-def format_rows(title, rows) -> str:
+def format_rows(title, rows, diagnostics) -> str:
     lines = [title, f"  {'':44s} {'agree':>7s} {'model':>7s} {'rot(deg)':>9s}"]
     for key, r in rows.items():
         rot = f"{r['rot_deg']:9.2f}" if r["rot_deg"] is not None else f"{'':9s}"
         lines.append(f"  {key:44s} {r['agree_pct']:6.1f}% {r['model_agree_pct']:6.1f}% {rot}")
+    for key, v in diagnostics["state_shares"].items():
+        lines.append(f"  all-dims alignment, {key} takes' complete steps: state shares "
+                     f"{np.round(v['mean'], 3).tolist()}, boundary sd "
+                     f"{np.round(v['boundary_sd'], 3).tolist()} of a step")
+    b = diagnostics["boundary_offset"]
+    lines.append(f"  decoder's step boundaries against the alignment's: median |offset| "
+                 f"{b['median_abs']:.1f} frames, mean {b['mean']:+.2f}, "
+                 f"{100 * b['within_1']:.0f}% within 1 frame")
     return "\n".join(lines)
 
 
@@ -183,10 +229,10 @@ def main(argv=None):
     options = EB.base_options(load_config(args.config))
     result = {}
     for model_dir, corpus_dir in pairs:
-        rows = bench(model_dir, corpus_dir, options)
-        result[model_dir] = rows
+        rows, diagnostics = bench(model_dir, corpus_dir, options)
+        result[model_dir] = {"rows": rows, "diagnostics": diagnostics}
         print(format_rows(f"{model_dir} (agreement with the offline all-dims alignment: "
-                          f"(model, state) and model alone)", rows), flush=True)
+                          f"(model, state) and model alone)", rows, diagnostics), flush=True)
     if args.json:
         with atomic_write(args.json, "w") as f:
             json.dump(result, f, indent=1)
