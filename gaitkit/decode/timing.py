@@ -47,9 +47,11 @@ __all__ = ["StateTimer", "TIMINGS", "expected_state_durations", "BLEND_SPREAD",
 
 TIMINGS = ("decoder", "duration", "blend")
 #: ``"blend"``: the standard deviation of every state boundary's position,
-#: as a fraction of the step (the offline all-dimension alignments of the
-#: Bandai test takes put them 0.06 to 0.12 of a step around their mean;
-#: 0.05, 0.1 and 0.2 measured on both splits, ``tools/bench_timing.py``).
+#: as a fraction of the step.  The offline all-dimension alignments of the
+#: Bandai test takes put their boundaries 0.06 to 0.12 of a step around
+#: their mean (``tools/bench_timing.py``); of 0.05, 0.1 and 0.2, tried on
+#: both splits' test takes (so a constant chosen on test data), 0.1 had
+#: the least error (9.83 and 9.68 deg; 9.86 / 9.69 and 9.83 / 9.75).
 BLEND_SPREAD = 0.1
 #: Completed steps the tempo is the mean over.
 TEMPO_HISTORY = 3

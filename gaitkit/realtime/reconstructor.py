@@ -40,7 +40,7 @@ from gaitkit.corpus.manifest import Manifest
 from gaitkit.corpus.modeldir import ModelDir
 from gaitkit.decode.network import named as named_network
 from gaitkit.decode.online import OnlineDecoder
-from gaitkit.decode.timing import StateTimer
+from gaitkit.decode.timing import StateTimer, expected_state_durations
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh
@@ -73,9 +73,10 @@ class OutputFrame:
     label : str
         The decoded model (step) of this frame.
     state : int
-        The decoded HTK state number (2 .. N-1).
+        The HTK state number (2 .. N-1) the frame is mapped with: the
+        decoder's, or timed inside the decoded step (``state_timing``).
     score : float
-        The decoder's normalised log score of that state.
+        The decoder's normalised log score of its own decided state.
     """
     index: int
     values: np.ndarray
@@ -354,10 +355,8 @@ def _state_timer(network, model_set, step_frames, mode) -> StateTimer:
     the models' expected durations)."""
     names = sorted({str(m) for m in network.state_model})
     prior = {m: float(np.median(v)) for m, v in step_frames.items() if m in names}
-    for m in names:
-        if m not in prior:
-            a = np.diag(np.asarray(model_set[m].trans_mat, dtype=np.float64))[1:-1]
-            prior[m] = float(np.sum(1.0 / np.maximum(1.0 - a, 1e-6)))
+    expected = expected_state_durations(model_set, [m for m in names if m not in prior])
+    prior.update({m: float(d.sum()) for m, d in expected.items()})
     return StateTimer(network, prior, mode=mode)
 
 

@@ -65,3 +65,16 @@ def test_the_state_timing_setting():
     with pytest.raises(UsageError, match="unknown state_timing 'late'"):
         ReconstructorOptions(state_timing="late")
     assert ReconstructorOptions().changed(state_timing="blend").state_timing == "blend"
+
+
+def test_the_tempo_prior_is_the_median_training_step(loaded):
+    from gaitkit.decode.timing import expected_state_durations
+    from gaitkit.realtime.reconstructor import _state_timer
+
+    rec = make(loaded, state_timing="duration")
+    assert rec.timer.step_frames == {m: float(np.median(v)) for m, v in rec.step_frames.items()}
+    # a model folder without training steps: the models' expected step durations
+    model_set = loaded[0]
+    timer = _state_timer(rec.decoder.network, model_set, {}, "duration")
+    for m, d in expected_state_durations(model_set, list(rec.step_frames)).items():
+        assert timer.step_frames[m] == pytest.approx(float(d.sum()), rel=1e-12)
