@@ -296,6 +296,12 @@ class ReconstructorOptions:
         "the weights of the deltas and accelerations): auto (the folder's choice, none "
         "without one) or off.", choices=("auto", "off"),
         toml=("synthesis", "variance_scale"))
+    state_timing: str = _setting(
+        "decoder", "The state inside the decoded step: decoder (the decoder's own), duration "
+        "(timed by the frames since the step began, the states' expected durations and the "
+        "performer's tempo) or blend (the decoder's posteriors times that timing's prior); "
+        "no delay.", choices=("decoder", "duration", "blend"),
+        toml=("decode", "state_timing"))
 
     def __post_init__(self):
         for name, setting in SETTINGS.items():
