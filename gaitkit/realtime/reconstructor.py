@@ -9,7 +9,10 @@ the corpus manifest's ``mask.input_static``):
    ``DELTAWINDOW``; they need ``DELTAWINDOW`` frames of the future, so they
    add that delay);
 3. the online decoder (:class:`gaitkit.decode.online.OnlineDecoder`) decides
-   the model and state from the observed dimensions only;
+   the model and state from the observed dimensions only; the state inside
+   the decided step may be timed again by the frames since the step began
+   and the tempo (:class:`gaitkit.decode.timing.StateTimer`, the
+   ``state_timing`` option);
 4. the covariance-based mapping (:class:`gaitkit.synth.mapping.StateMapping`)
    turns that state's Gaussian into the model of the output statics,
    deltas and accelerations given the input frame (a state with several
@@ -37,6 +40,7 @@ from gaitkit.corpus.manifest import Manifest
 from gaitkit.corpus.modeldir import ModelDir
 from gaitkit.decode.network import named as named_network
 from gaitkit.decode.online import OnlineDecoder
+from gaitkit.decode.timing import StateTimer, expected_state_durations
 from gaitkit.errors import GaitkitError, UsageError
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh
@@ -49,10 +53,10 @@ from gaitkit.synth.windows import as_windows
 __all__ = ["Reconstructor", "OutputFrame", "ReplayResult", "Calibration", "load_model_dir",
            "corpus_windows", "ENGINES", "CALIBRATIONS", "ASSIGNMENTS",
            "phase_features", "step_duration_bounds", "training_step_frames",
-           "calibration_prior"]
+           "calibration_prior", "causal_inputs"]
 
 ENGINES = ("window", "recursive")
-ASSIGNMENTS = ("hard", "soft")
+ASSIGNMENTS = ("auto", "hard", "soft")
 CALIBRATIONS = ("none", "offset", "adaptive")
 
 
@@ -69,9 +73,10 @@ class OutputFrame:
     label : str
         The decoded model (step) of this frame.
     state : int
-        The decoded HTK state number (2 .. N-1).
+        The HTK state number (2 .. N-1) the frame is mapped with: the
+        decoder's, or timed inside the decoded step (``state_timing``).
     score : float
-        The decoder's normalised log score of that state.
+        The decoder's normalised log score of its own decided state.
     """
     index: int
     values: np.ndarray
@@ -357,6 +362,41 @@ def phase_features(statics) -> np.ndarray:
     return np.hstack([x, d])
 
 
+def causal_inputs(statics, span=1, accels=False) -> np.ndarray:
+    """The mapping's causal input: statics, their causal difference over
+    `span` frames ``(x_t - x_(t-k)) / k`` standing for the delta and, with
+    `accels`, the causal second difference ``x_t - 2 x_(t-1) + x_(t-2)``
+    standing for the acceleration, shape (T, 2n) or (T, 3n).
+
+    Frames before the take's first are taken equal to it (the differences
+    start at 0).  The differences are in units per frame (per frame
+    squared), the scale of the corpus' windows (HCopy's regression deltas,
+    HTS's ``-0.5 0 0.5`` and ``1 -2 1``).  No delay: only past frames.
+    """
+    x = np.asarray(statics, dtype=np.float64)
+    k = int(span)
+
+    def back(j):
+        """The take `j` frames back, shape (T, n)."""
+        return np.concatenate([np.repeat(x[:1], min(j, len(x)), axis=0),
+                               x[:max(len(x) - j, 0)]])
+    parts = [x, (x - back(k)) / k]
+    if accels:
+        parts.append(x - 2.0 * back(1) + back(2))
+    return np.hstack(parts)
+
+
+def _state_timer(network, model_set, step_frames, mode) -> StateTimer:
+    """The state timing of the reconstructor's decisions: the training
+    steps' median per model as the tempo's prior (without training steps,
+    the models' expected durations)."""
+    names = sorted({str(m) for m in network.state_model})
+    prior = {m: float(np.median(v)) for m, v in step_frames.items() if m in names}
+    expected = expected_state_durations(model_set, [m for m in names if m not in prior])
+    prior.update({m: float(d.sum()) for m, d in expected.items()})
+    return StateTimer(network, prior, mode=mode)
+
+
 class Reconstructor:
     """Decoder + mapping + state queue + MLPG, one frame at a time.
 
@@ -403,6 +443,17 @@ class Reconstructor:
         shrinkage = o.shrinkage if o.shrinkage >= 0 else float(tuning.get("shrinkage", 0.0))
         causal_deltas = (o.causal_deltas == "on" or o.causal_deltas == "auto"
                          and tuning.get("input_deltas") == "causal" and not input_deltas)
+        # the mapping's other choices: "auto" / 0 are the folder's, else today's
+        shrink_to = o.shrink_to if o.shrink_to != "auto" else str(tuning.get("shrink_to",
+                                                                             "zero"))
+        cond_cov = (o.conditional_covariance if o.conditional_covariance != "auto"
+                    else str(tuning.get("conditional_covariance", "ridge")))
+        causal_span = o.causal_span or int(tuning.get("causal_span", 1))
+        pool_shrinkage = (o.pool_shrinkage if o.pool_shrinkage >= 0
+                          else float(tuning.get("pool_shrinkage", 0.0)))
+        variance_scale = tuning.get("variance_scale") if o.variance_scale == "auto" else None
+        causal_accels = causal_deltas and (o.causal_accels == "on" or o.causal_accels == "auto"
+                                           and bool(tuning.get("causal_accels", False)))
         if causal_deltas and input_deltas:
             raise UsageError("causal_deltas and input_deltas are two ways of giving the "
                              "mapping the input's deltas: choose one")
@@ -417,6 +468,11 @@ class Reconstructor:
         self.settings = o
         self.options = o.as_dict()
         self.shrinkage, self.causal_deltas = shrinkage, causal_deltas   # as resolved
+        self.shrink_to, self.conditional_covariance = shrink_to, cond_cov
+        self.causal_span, self.causal_accels = causal_span, causal_accels
+        self.pool_shrinkage = pool_shrinkage
+        self.assignment = ("soft" if assignment == "soft" or assignment == "auto"
+                           and tuning.get("assignment") == "soft" else "hard")
         n_static, vec_size = manifest.n_static, manifest.vec_size
         if model_set.options.vec_size != vec_size:
             raise GaitkitError(f"the models have vector size {model_set.options.vec_size}, "
@@ -434,7 +490,11 @@ class Reconstructor:
             raise UsageError("input deltas asked for, but the corpus has no deltas")
         self._causal = bool(causal_deltas)
         windows = corpus_windows(manifest)
-        x_dims = stacked_dims(in_static, n_static, 2 if input_deltas or causal_deltas else 1)
+        if causal_accels and n_windows < 3:
+            raise UsageError("causal accelerations asked for, but the corpus has no "
+                             "accelerations")
+        x_dims = stacked_dims(in_static, n_static, 3 if causal_accels else
+                              2 if input_deltas or causal_deltas else 1)
         y_dims = stacked_dims(out_static, n_static, n_windows)
         self.x_dims, self.y_dims = x_dims, y_dims
         # network, decoder: a realtime decoder needs a network without end
@@ -465,13 +525,16 @@ class Reconstructor:
         map_x = x_dims if mapping else np.zeros(0, dtype=np.intp)
         self.mapping = mapping_of_model_set(model_set, map_x, y_dims, feed=o.mixture_mapping,
                                             covariance=covariance, warn=False,
-                                            shrinkage=shrinkage)
+                                            shrinkage=shrinkage, shrink_to=shrink_to,
+                                            conditional_covariance=cond_cov,
+                                            pool_shrinkage=pool_shrinkage,
+                                            variance_scale=variance_scale)
         self._mixture = isinstance(self.mapping, MixtureMapping)
         self.identity_mapping = self.mapping.identity
         self._net_to_map = np.array([self.mapping.index(str(net.state_model[j]),
                                                         int(net.state_num[j]))
                                      for j in range(net.n_states)], dtype=np.intp)
-        self._soft = assignment == "soft"
+        self._soft = self.assignment == "soft"
         self._net_labels = [str(m) for m in net.state_model]
         self._net_state_num = np.asarray(net.state_num, dtype=np.intp)
         # synthesis engine
@@ -482,6 +545,8 @@ class Reconstructor:
             self.engine = RecursiveMLPG(windows, out_static.size, future)
         else:
             self.engine = RecursiveFullMLPG(windows, out_static.size, future)
+        # the state inside each decided step (state_timing)
+        self.timer = _state_timer(net, model_set, self.step_frames, o.state_timing)
         # calibration
         target = None
         if train_mean is not None:
@@ -509,7 +574,7 @@ class Reconstructor:
         self._delta_win = windows[1] if input_deltas else None
         self._in_delay = windows[1].right if input_deltas else 0
         self._hist = (windows[1].right - windows[1].left + 1) if input_deltas else \
-            2 if self._causal else 1
+            max(causal_span, 2 if causal_accels else 1) + 1 if self._causal else 1
         self.delay = self._in_delay + int(lag) + int(future)
         self.reset()
 
@@ -526,6 +591,7 @@ class Reconstructor:
     def reset(self) -> None:
         """Start a new take."""
         self.decoder.reset()
+        self.timer.reset()
         self.engine.reset()
         self.calibration.reset()
         self.frames_in = 0
@@ -580,7 +646,12 @@ class Reconstructor:
         """
         raw = self._raw
         if self._causal:
-            return [(newest, np.concatenate([raw[-1], raw[-1] - raw[0]]))]
+            # frames before the take's first are the first (causal_inputs)
+            n, k = len(raw), self.causal_span
+            parts = [raw[-1], (raw[-1] - raw[max(n - 1 - k, 0)]) / k]
+            if self.causal_accels:
+                parts.append(raw[-1] - 2.0 * raw[max(n - 2, 0)] + raw[max(n - 3, 0)])
+            return [(newest, np.concatenate(parts))]
         if self._delta_win is None:
             return [(newest, raw[-1])]
         win = self._delta_win
@@ -632,14 +703,21 @@ class Reconstructor:
         w = np.bincount(self._net_to_map, weights=post, minlength=self.mapping.n_states)
         return w / w.sum()
 
+    def _timed(self, d):
+        """A decoder decision as the reconstructor's decision tuple, its state
+        inside the step timed (:class:`gaitkit.decode.timing.StateTimer`)."""
+        j = self.timer.push(d.index, self.decoder.posterior(d.frame)
+                            if self.timer.mode == "blend" else None)
+        return (d.frame, d.label, int(self._net_state_num[j]), d.score, j,
+                self._obs.pop(d.frame), self._state_weights(d.frame))
+
     def _decide(self, observed):
         decisions = []
         for f, x in observed:
             self._obs[f] = x
             d = self.decoder.push(self._phase_obs.pop(f) if self._phase else x)
             if d is not None:
-                decisions.append((d.frame, d.label, d.state, d.score, d.index,
-                                  self._obs.pop(d.frame), self._state_weights(d.frame)))
+                decisions.append(self._timed(d))
         return decisions
 
     def push(self, frame) -> list:
@@ -683,8 +761,7 @@ class Reconstructor:
         if self._in_delay:
             frames += self._synthesise(self._decide(self._observed(self.frames_in - 1,
                                                                    final=True)))
-        decisions = [(d.frame, d.label, d.state, d.score, d.index, self._obs.pop(d.frame),
-                      self._state_weights(d.frame)) for d in self.decoder.flush()]
+        decisions = [self._timed(d) for d in self.decoder.flush()]
         frames += self._synthesise(decisions)
         frames += self._emit(self.engine.flush())
         return frames
@@ -770,18 +847,49 @@ class Reconstructor:
         # set once at start-up (every gaitkit command does it, --threads;
         # a script calls gaitkit.blas.use_threads).
         wall = time.perf_counter()
-        if stream or timed or self._soft or x.shape[0] == 0:
+        # the blend timing needs each frame's posteriors, as they come
+        if stream or timed or self._soft or self.timer.mode == "blend" or x.shape[0] == 0:
             outputs, labels, states, times = self._stream(x, timed=timed)
             return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
         outputs, labels, states = self._replay_batched(x)
         return ReplayResult(outputs, labels, states, time.perf_counter() - wall)
 
-    def _replay_batched(self, x):
+    def mapped_take(self, inputs) -> tuple:
+        """The mapped models of a take, as the take-at-a-time replay feeds MLPG
+        (hard assignment, one Gaussian per state).
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (T, input_dim)
+
+        Returns
+        -------
+        states : ndarray of int, shape (T,)
+            The mapping's state of each frame (:meth:`StateMapping.index`).
+        means : ndarray, shape (T, ny)
+            The mapped means of the output statics, deltas and
+            accelerations (window-major).
+        variances : ndarray, shape (T, ny)
+            Their mapped variances (the diagonal of ``S_y|x``).
+        """
+        if self._mixture:
+            raise GaitkitError("mapped_take maps with one Gaussian per state; this mapping "
+                               "is a mixture of regressions")
+        x = self._check_take(inputs)
+        net_states, obs = self._decoded(x)
+        self.reset()
+        s = self._net_to_map[net_states]
+        means, _ = self.mapping.map_sequence(s, obs if self.options["mapping"] else obs[:, :0])
+        return s, means, np.diagonal(self.mapping.covariances, axis1=1, axis2=2)[s]
+
+    def _decoded(self, x):
+        """The decided network states (T,) and the mapping's observations
+        (T, nx) of a whole take (from a reset)."""
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
         if self._causal:
-            obs = phase_features(raw)
+            obs = causal_inputs(raw, self.causal_span, self.causal_accels)
         elif self._delta_win is None:
             obs = raw
         else:
@@ -798,6 +906,12 @@ class Reconstructor:
             if len(decisions) != n:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)
+        net_states = self.timer.run(net_states)
+        return net_states, obs
+
+    def _replay_batched(self, x):
+        net_states, obs = self._decoded(x)
+        n = x.shape[0]
         m = self.mapping
         s = self._net_to_map[net_states]
         if self._mixture:
