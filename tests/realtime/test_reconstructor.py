@@ -153,7 +153,8 @@ def test_reset_makes_a_rerun_identical(loaded, tiny_model, take):
 def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
     take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
-    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas="off")
+    rec = make(loaded, past=T, future=T, covariance=covariance, causal_deltas="off",
+               assignment="hard")
     values, frames = rec.run(take)
     idx = [rec.mapping.index(f.label, f.state) for f in frames]
     means, precisions = rec.mapping.map_sequence(idx, take)
@@ -164,7 +165,7 @@ def test_all_past_and_future_equals_batch_mlpg(loaded, take, covariance):
 def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
     take = take[:60]  # P and F are at most 150 and 60 frames
     T = len(take)
-    rec = make(loaded, mapping=False, past=T, future=T)
+    rec = make(loaded, mapping=False, past=T, future=T, assignment="hard")
     values, frames = rec.run(take)
     idx = [rec.mapping.index(f.label, f.state) for f in frames]
     # the state means of y, through batch MLPG
@@ -177,7 +178,7 @@ def test_no_mapping_gives_state_means_whatever_the_input(loaded, take):
     values2, frames2 = rec.run(nudged)
     assert [(f.label, f.state) for f in frames2] == [(f.label, f.state) for f in frames]
     np.testing.assert_array_equal(values2, values)
-    mapped = make(loaded, past=T, future=T, causal_deltas="off")
+    mapped = make(loaded, past=T, future=T, causal_deltas="off", assignment="hard")
     m1, f1 = mapped.run(take)
     m2, f2 = mapped.run(nudged)
     assert [(f.label, f.state) for f in f1] == [(f.label, f.state) for f in f2]

@@ -34,8 +34,10 @@ def test_replay_gives_the_streamed_frames_with_timed_states(loaded, take, option
 
 @pytest.mark.parametrize("mode", ["duration", "blend"])
 def test_the_timing_keeps_the_decoded_steps_and_retimes_their_states(loaded, take, mode):
-    decoder = make(loaded).replay(take)
-    timed = make(loaded, state_timing=mode).replay(take)
+    # the hard assignment: the soft one maps with the decoder's posteriors,
+    # which the timing does not change
+    decoder = make(loaded, assignment="hard").replay(take)
+    timed = make(loaded, state_timing=mode, assignment="hard").replay(take)
     # the same model on every frame: the decoder decides the steps
     assert timed.labels == decoder.labels
     changed = np.flatnonzero(timed.states != decoder.states)

@@ -63,11 +63,12 @@ def test_the_choice_is_the_row_of_lowest_mean_error(tuned):
         model = [r["error_deg"] for r in stage2 if r["shrinkage"] == lam
                  and r["shrink_to"] == "model"]
         assert len(zero) == 1 and len(model) == 3 and max(model) < zero[0]
-    # then the held-out residual variance and the deltas' weight win, the
-    # soft assignment does not
+    # then the held-out residual variance and the deltas' weight win, and
+    # the soft assignment (with the decoder's offset uncertainty and
+    # re-synchronisation hold, issue 13; hard before them)
     assert (result["shrinkage"], result["shrink_to"], result["heldout_variance"],
             result["dynamic_variance"], result["assignment"]) == (
-        0.0, "zero", True, [4.0, 1.0], "hard")
+        0.0, "zero", True, [4.0, 1.0], "soft")
     ny = 3 * manifest.output_static.size
     scale = np.asarray(result["variance_scale"])
     assert scale.shape == (ny,) and np.all(scale > 0)
