@@ -694,3 +694,57 @@ class OnlineDecoder:
             float(self._position[j])
         return FrameDecision(t, self._labels[j], int(self._state_num[j]), j, score,
                              float(self._ll_ring[slot]), progress)
+
+    def filtered_posteriors(self, frames) -> np.ndarray:
+        """The filtered state posteriors ``p(s_t | x_1..x_t)`` of every frame
+        of a whole take, in one pass.
+
+        For file replay: what :meth:`posterior` gives for each frame as the
+        frames are pushed one by one (the same forward recursion, with the
+        likelihoods scored in one batched call as :meth:`push_many` does,
+        so they may differ from :meth:`push`'s in the last bits).  When the
+        predictive likelihood of a frame underflows, the streamed filter
+        restarts from the partial Viterbi scores (see :meth:`_advance`); the
+        take is then run through that recursion instead.  Starts from a
+        reset and leaves the decoder reset.
+
+        Parameters
+        ----------
+        frames : array-like, shape (T, n_full) or (T, n_dims)
+
+        Returns
+        -------
+        ndarray, shape (T, n_states)
+        """
+        x = np.asarray(frames, dtype=np.float64)
+        if x.ndim != 2:
+            raise GaitkitError(f"filtered_posteriors takes frames of shape (T, n), got {x.shape}")
+        log_b = self._scorer.many(self._observed(x))[:, self._state_pdf]
+        self.reset()
+        out = np.empty(log_b.shape)
+        csum = self._cand.copy()
+        for t, row in enumerate(log_b):
+            b = np.exp(row - row.max())
+            if t == 0:
+                post = self._init_sum * b
+            else:
+                # the operations of _advance, in its order (the same bits)
+                np.multiply(out[t - 1][self._pred], self._trans_sum, out=csum)
+                post = csum.sum(axis=1) * b
+            c = post.sum()
+            if c <= 0.0 or not np.isfinite(c):
+                # the rescue needs the Viterbi recursion's scores
+                return self._posteriors_advanced(log_b)
+            out[t] = post / c
+        return out
+
+    def _posteriors_advanced(self, log_b):
+        """:meth:`filtered_posteriors` by the whole per-frame recursion
+        (:meth:`_advance`), from a reset; leaves the decoder reset."""
+        self.reset()
+        out = np.empty(log_b.shape)
+        for t, row in enumerate(log_b):
+            self._advance(row)
+            out[t] = self._post
+        self.reset()
+        return out

@@ -806,10 +806,14 @@ class Reconstructor:
         recursion, :meth:`OnlineDecoder.viterbi_states`); the mapping maps
         the decided states' models in one product per state; the MLPG is
         the engine's :meth:`run_weighted` (one compiled loop with numba).
-        The decisions and frames are the streaming ones.  With `stream`
-        (or `timed`, or the soft assignment, which needs each frame's
-        posteriors as they come) every frame is pushed as a live stream
-        would, and `timed` records the time of each push.
+        The soft assignment takes every frame's filtered posteriors from
+        one pass of the forward filter
+        (:meth:`OnlineDecoder.filtered_posteriors`) and weights the mapped
+        models in matrix products.  The decisions and frames are the
+        streaming ones.  With `stream` (or `timed`, or the ``"blend"`` state
+        timing, which needs each frame's posteriors as they come) every
+        frame is pushed as a live stream would, and `timed` records the
+        time of each push.
 
         Parameters
         ----------
@@ -831,7 +835,7 @@ class Reconstructor:
         # a script calls gaitkit.blas.use_threads).
         wall = time.perf_counter()
         # the blend timing needs each frame's posteriors, as they come
-        if stream or timed or self._soft or self.timer.mode == "blend" or x.shape[0] == 0:
+        if stream or timed or self.timer.mode == "blend" or x.shape[0] == 0:
             outputs, labels, states, times = self._stream(x, timed=timed)
             return ReplayResult(outputs, labels, states, time.perf_counter() - wall, times)
         outputs, labels, states = self._replay_batched(x)
@@ -859,15 +863,35 @@ class Reconstructor:
             raise GaitkitError("mapped_take maps with one Gaussian per state; this mapping "
                                "is a mixture of regressions")
         x = self._check_take(inputs)
-        net_states, obs = self._decoded(x)
+        net_states, obs, _ = self._decoded(x)
         self.reset()
         s = self._net_to_map[net_states]
         means, _ = self.mapping.map_sequence(s, obs if self.options["mapping"] else obs[:, :0])
         return s, means, np.diagonal(self.mapping.covariances, axis1=1, axis2=2)[s]
 
+    def decided_take(self, inputs) -> tuple:
+        """The decoder's side of a take-at-a-time replay: what :meth:`map_take`
+        maps.
+
+        Parameters
+        ----------
+        inputs : ndarray, shape (T, input_dim)
+
+        Returns
+        -------
+        net_states : ndarray of int, shape (T,)
+            The network state decided at each frame (state timing applied).
+        observations : ndarray, shape (T, nx)
+            The mapping's input of each frame (calibrated statics and this
+            reconstructor's input deltas / accelerations).
+        posteriors : ndarray, shape (T, n_network_states), or None
+            The decoder's filtered posteriors of each frame (the soft
+            assignment's weights); None with the hard assignment.
+        """
+        return self._decoded(self._check_take(inputs))
+
     def _decoded(self, x):
-        """The decided network states (T,) and the mapping's observations
-        (T, nx) of a whole take (from a reset)."""
+        """:meth:`decided_take` of a checked take (from a reset)."""
         self.reset()
         n = x.shape[0]
         raw = self.calibration.apply_all(x)
@@ -890,32 +914,90 @@ class Reconstructor:
                 raise GaitkitError(f"the decoder decided {len(decisions)} frames of {n}")
             net_states = np.array([d.index for d in decisions], dtype=np.intp)
         net_states = self.timer.run(net_states)
-        return net_states, obs
+        post = self.decoder.filtered_posteriors(dec_obs) if self._soft else None
+        return net_states, obs, post
 
     def _replay_batched(self, x):
-        net_states, obs = self._decoded(x)
+        net_states, obs, post = self._decoded(x)
         n = x.shape[0]
-        m = self.mapping
-        s = self._net_to_map[net_states]
-        if self._mixture:
-            outputs = self.engine.run_weighted(*m.map_sequence_weighted(
-                s, obs if self.options["mapping"] else obs[:, :0]))
-            self.frames_in = self.frames_out = n
-            self._flushed = True
-            return (outputs, [self._net_labels[j] for j in net_states],
-                    self._net_state_num[net_states])
+        outputs = self.map_take(net_states, obs, posteriors=post)
+        self.frames_in = self.frames_out = n
+        self._flushed = True
+        return (outputs, [self._net_labels[j] for j in net_states],
+                self._net_state_num[net_states])
+
+    def map_states(self, mapping) -> np.ndarray:
+        """The state of `mapping` of every network state, shape (n_network_states,)
+        (:meth:`StateMapping.index`)."""
+        return np.array([mapping.index(self._net_labels[j], int(self._net_state_num[j]))
+                         for j in range(len(self._net_labels))], dtype=np.intp)
+
+    def map_take(self, net_states, observations, *, posteriors=None, mapping=None) -> np.ndarray:
+        """The output statics of a take from the decoder's decisions: each
+        frame's mapped model (its decided state's, or with `posteriors` the
+        posterior-weighted sum of every state's ``(P mean, P)``, the soft
+        assignment) through the MLPG engine's :meth:`run_weighted`.
+
+        What :meth:`replay` computes after the decoder; with another
+        `mapping` (the same models, other mapping settings, e.g. a tuning
+        candidate's) the decisions of one decoding serve several mappings.
+        Leaves the engine's stream state used: :meth:`reset` before pushing.
+
+        Parameters
+        ----------
+        net_states : ndarray of int, shape (T,)
+            Network states (:meth:`decided_take`).
+        observations : ndarray, shape (T, nx)
+            The mapping's input of each frame (``nx`` of `mapping`).
+        posteriors : ndarray, shape (T, n_network_states), optional
+            The decoder's filtered posteriors of each frame: soft assignment.
+        mapping : StateMapping or MixtureMapping, optional
+            Default this reconstructor's own.
+
+        Returns
+        -------
+        ndarray, shape (T, output_dim)
+        """
+        own = mapping is None
+        m = self.mapping if own else mapping
+        to_map = self._net_to_map if own else self.map_states(m)
+        obs = np.asarray(observations, dtype=np.float64)
+        if not self.options["mapping"]:
+            obs = obs[:, :0]
+        if obs.ndim != 2 or obs.shape[1] != m.nx or obs.shape[0] != len(net_states):
+            raise GaitkitError(f"map_take takes ({len(net_states)}, {m.nx}) observations "
+                               f"for {len(net_states)} decided frames, got {obs.shape}")
+        mixture = isinstance(m, MixtureMapping)
+        self.engine.reset()
+        if posteriors is not None:
+            # every state's weight: its network states' posteriors summed
+            # (the streamed _state_weights, in one product)
+            member = np.zeros((len(to_map), m.n_states))
+            member[np.arange(len(to_map)), to_map] = 1.0
+            w = np.asarray(posteriors, dtype=np.float64) @ member
+            w /= w.sum(axis=1, keepdims=True)
+            if mixture:
+                pairs = [m.map_soft_weighted(w[t], obs[t]) for t in range(obs.shape[0])]
+                wm = np.array([p[0] for p in pairs]).reshape(obs.shape[0], m.ny)
+                prec = np.array([p[1] for p in pairs]).reshape(
+                    (obs.shape[0],) + m.components.precisions.shape[1:])
+                return self.engine.run_weighted(wm, prec)
+            wm = w @ m.weighted_offsets
+            if m.nx:
+                for s in np.flatnonzero(w.any(axis=0)):
+                    wm += w[:, s, None] * (obs @ m.weighted_regressions[s].T)
+            return self.engine.run_weighted(wm, np.tensordot(w, m.precisions, axes=1))
+        s = to_map[np.asarray(net_states, dtype=np.intp)]
+        if mixture:
+            return self.engine.run_weighted(*m.map_sequence_weighted(s, obs))
         wm = m.weighted_offsets[s]
-        if self.options["mapping"] and m.nx:
+        if m.nx:
             # one product per state used: the frames sorted by state
             order = np.argsort(s, kind="stable")
             bounds = np.flatnonzero(np.diff(s[order])) + 1
             for rows in np.split(order, bounds):
                 wm[rows] += obs[rows] @ m.weighted_regressions[s[rows[0]]].T
-        outputs = self.engine.run_weighted(wm, m.precisions[s])
-        self.frames_in = self.frames_out = n
-        self._flushed = True
-        return (outputs, [self._net_labels[j] for j in net_states],
-                self._net_state_num[net_states])
+        return self.engine.run_weighted(wm, m.precisions[s])
 
     def run(self, inputs) -> tuple:
         """The streamed replay with every :class:`OutputFrame` (scores
