@@ -66,7 +66,9 @@ from gaitkit.hmm.model import HMM, Gaussian, Mixture, ModelSet, State, Stream
 from gaitkit.htk.param import read_param
 from gaitkit.realtime.reconstructor import Reconstructor, calibration_prior
 from gaitkit.recipe.evaluate import TakeScorer, take_style
+from gaitkit.recipe.metrics import geodesic_angle
 from gaitkit.synth.mapping import SHRINK_TARGETS, state_gaussian
+from gaitkit.synth.mixmap import mapping_of_model_set
 from gaitkit.train.mixture import MINMIX
 
 __all__ = ["SHRINKAGE_GRID", "POOL_SHRINKAGE_GRID", "DYNAMIC_VARIANCE_GRID", "INPUT_SETS", "TUNING_KEYS", "choose_shrinkage",
@@ -265,12 +267,78 @@ def _reconstructor(fold, train_mean, candidate, heldout=None):
 
 def _fold_error(fold, train_mean, candidate, heldout=None):
     """The held-out take's error (deg) of one fold with one candidate
-    (:func:`_reconstructor`)."""
+    (:func:`_reconstructor`): the reconstructor built and the take
+    replayed, decoder included (what :class:`_FoldReplay` computes without
+    decoding again)."""
     rec = _reconstructor(fold, train_mean, candidate, heldout)
     scorer, full = fold[2], fold[3]
     statics = full[:, :rec.n_static]
     outputs = rec.replay(statics[:, rec.in_static]).outputs
-    return scorer.score(statics, outputs)["rot_deg"]
+    return _rot_error(scorer, statics, outputs)
+
+
+def _rot_error(scorer, statics, outputs):
+    """The mean geodesic angle (deg) of the output joints: the ``rot_deg``
+    of :meth:`TakeScorer.score`, without its positions and jerk."""
+    if not scorer.rot_cols.size:
+        return float("nan")
+    true = statics[:, scorer.out_static][:, scorer.rot_cols]
+    return float(np.mean(geodesic_angle(true, outputs[:, scorer.rot_cols])))
+
+
+class _FoldReplay:
+    """One fold's held-out take, decoded once and mapped per candidate.
+
+    The decoder's decisions and filtered posteriors depend on the fold's
+    models, the decoder's input and its settings, none of which a
+    candidate changes but its input set (the decoder observes the mapping's
+    input unless its input is the phase features): the take is decoded
+    once per input set (:meth:`Reconstructor.decided_take`), and each
+    candidate only builds its mapping (cached per distinct mapping
+    settings) and runs MLPG (:meth:`Reconstructor.map_take`).  The same
+    outputs as :func:`_fold_error`'s replay (the tests compare them).
+    """
+
+    def __init__(self, fold, train_mean):
+        self.fold, self.train_mean = fold, train_mean
+        self._decoded, self._mappings = {}, {}
+
+    def _decoding(self, candidate):
+        key = _inputs_of(candidate)
+        got = self._decoded.get(key)
+        if got is None:
+            # soft: the decided take then carries the posteriors as well
+            rec = _reconstructor(self.fold, self.train_mean, dict(candidate, assignment="soft",
+                                                                        heldout_variance=False))
+            x = self.fold[3][:, :rec.n_static][:, rec.in_static]
+            got = self._decoded[key] = (rec, *rec.decided_take(x))
+        return got
+
+    def _mapping(self, rec, candidate, heldout):
+        scale = _variance_scale(candidate, heldout, rec.output_dim, len(rec.manifest.blocks))
+        key = (_inputs_of(candidate), candidate["shrinkage"], candidate["shrink_to"],
+               candidate["pool_shrinkage"], candidate["conditional_covariance"],
+               None if scale is None else tuple(scale.tolist()))
+        m = self._mappings.get(key)
+        if m is None:
+            # the arguments the reconstructor gives it (rec's input set is
+            # the candidate's, its mapping settings are resolved)
+            m = self._mappings[key] = mapping_of_model_set(
+                self.fold[0], rec.x_dims if rec.options["mapping"] else rec.x_dims[:0],
+                rec.y_dims, feed=rec.settings.mixture_mapping,
+                covariance=rec.settings.covariance, warn=False,
+                shrinkage=candidate["shrinkage"], shrink_to=candidate["shrink_to"],
+                conditional_covariance=candidate["conditional_covariance"],
+                pool_shrinkage=candidate["pool_shrinkage"], variance_scale=scale)
+        return m
+
+    def error(self, candidate, heldout=None):
+        """The held-out take's error (deg) with one candidate."""
+        rec, net_states, obs, post = self._decoding(candidate)
+        outputs = rec.map_take(net_states, obs, mapping=self._mapping(rec, candidate, heldout),
+                               posteriors=post if candidate["assignment"] == "soft" else None)
+        full = self.fold[3]
+        return _rot_error(self.fold[2], full[:, :rec.n_static], outputs)
 
 
 def _residual_sums(fold, train_mean, candidate):
@@ -415,10 +483,12 @@ def choose_shrinkage(model_set, manifest, corpus_dir, *, grid=SHRINKAGE_GRID,
         folds.append((fold, fold_manifest, TakeScorer(manifest, others), takes[k]))
     table = []
 
+    replays = [_FoldReplay(fold, train_mean) for fold in folds]
+
     def run(candidates, heldout=None):
         for c in candidates:
-            errors = [_fold_error(fold, train_mean, c, None if heldout is None else heldout[k])
-                      for k, fold in enumerate(folds)]
+            errors = [replay.error(c, None if heldout is None else heldout[k])
+                      for k, replay in enumerate(replays)]
             table.append(dict(c, error_deg=float(np.mean(errors)),
                               per_take=[float(e) for e in errors]))
         # the first of the lowest: the stages' order (simplest input, least
