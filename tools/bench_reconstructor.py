@@ -37,8 +37,12 @@ import tracemalloc
 
 import numpy as np
 
+#: (label, reconstructor options over the model folder's defaults); the
+#: paper's set-up (:data:`gaitkit.recipe.evaluate.PAPER`) is added as row 2
+#: by :func:`_configs`.
 CONFIGS = (
-    ("paper: mapping P20 C1 F0, viterbi", {}),
+    ("model folder defaults", {}),
+    ("hard assignment", {"assignment": "hard"}),
     ("soft assignment", {"assignment": "soft"}),
     ("F2", {"future": 2}),
     ("fixed-lag L2", {"strategy": "fixed-lag", "lag": 2}),
@@ -46,6 +50,15 @@ CONFIGS = (
     ("input statics+deltas", {"input_deltas": True}),
     ("no mapping", {"mapping": False}),
 )
+
+
+def _configs():
+    """:data:`CONFIGS` with the paper's set-up as row 2 (the exact mapping,
+    P20 C1 F0, the bare forward-only Viterbi decision on the mapping's
+    input, hard assignment)."""
+    from gaitkit.recipe.evaluate import PAPER
+
+    return CONFIGS[:1] + (("paper: mapping P20 C1 F0, viterbi", dict(PAPER)),) + CONFIGS[1:]
 
 
 def _make_models(work):
@@ -153,7 +166,7 @@ def _run(args) -> int:
         rows = []
         print(f"{'configuration':38s} {'median us':>10s} {'p99 us':>8s} {'stream fps':>11s} "
               f"{'replay fps':>11s} {'x realtime':>10s} {'per CPU s':>11s}")
-        configs = list(enumerate(CONFIGS, 1))
+        configs = list(enumerate(_configs(), 1))
         if args.only:
             keep = {int(v) for v in args.only.split(",")}
             configs = [c for c in configs if c[0] in keep]
@@ -184,7 +197,7 @@ def _run(args) -> int:
                   f"{row['replay_fps_cpu']:11.0f}")
         extra = {}
         if args.gc_freeze:
-            rec = Reconstructor.from_model_dir(models)
+            rec = Reconstructor.from_model_dir(models, **dict(_configs()[1][1]))
             takes = _inputs(corpus, manifest, rec)
             rec.replay(takes[0][:50], timed=True)
             plain = _pct(_stream_times(rec, takes)[0])

@@ -45,6 +45,13 @@ are left out for them.  The fold statistics are the accumulators of all
 the takes minus the held-out take's (:class:`_StateSums`): no model is
 refitted per fold.
 
+Each fold's held-out take is decoded once per input set (the decoder's
+decisions and filtered posteriors do not depend on the mapping) and each
+candidate only builds its mapping and runs MLPG over the take
+(:class:`_FoldReplay`, :meth:`Reconstructor.map_take`): the errors are
+those of building every candidate's reconstructor and replaying the take
+(``tests/recipe/test_tune_fast.py`` compares the two).
+
 The decoder's calibration prior (:func:`gaitkit.realtime.reconstructor.calibration_prior`,
 per input dimension, from the training takes; in each fold from the other
 takes) is recorded with the choice, as ``calibration_prior_frames``.
