@@ -319,13 +319,21 @@ class _FoldReplay:
                                                                         heldout_variance=False))
             x = self.fold[3][:, :rec.n_static][:, rec.in_static]
             got = self._decoded[key] = (rec, *rec.decided_take(x))
+            if not candidate["heldout_variance"]:
+                # rec's own mapping is this candidate's: built once
+                self._mappings[self._mapping_key(rec, candidate, None)[0]] = rec.mapping
         return got
 
-    def _mapping(self, rec, candidate, heldout):
+    @staticmethod
+    def _mapping_key(rec, candidate, heldout):
+        """``(cache key, variance scale or None)`` of a candidate's mapping."""
         scale = _variance_scale(candidate, heldout, rec.output_dim, len(rec.manifest.blocks))
-        key = (_inputs_of(candidate), candidate["shrinkage"], candidate["shrink_to"],
-               candidate["pool_shrinkage"], candidate["conditional_covariance"],
-               None if scale is None else tuple(scale.tolist()))
+        return (_inputs_of(candidate), candidate["shrinkage"], candidate["shrink_to"],
+                candidate["pool_shrinkage"], candidate["conditional_covariance"],
+                None if scale is None else tuple(scale.tolist())), scale
+
+    def _mapping(self, rec, candidate, heldout):
+        key, scale = self._mapping_key(rec, candidate, heldout)
         m = self._mappings.get(key)
         if m is None:
             # the arguments the reconstructor gives it (rec's input set is
