@@ -157,8 +157,10 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
     gaitkit prepare takes/ -o out/corpus --workers 2
     """
     quiet = bool(ctx.obj and ctx.obj.get("quiet"))
+    heading = "keep"                    # [corpus] heading: a recipe setting, no option
     if config_path is not None:
         recipe = _recipe_defaults(ctx, config_path)
+        heading = recipe.get("heading", heading)
         fps = recipe.get("fps", fps)
         joints, input_joints = recipe.get("joints", joints), recipe.get("input_joints", input_joints)
         output_joints, preset = recipe.get("output_joints", output_joints), recipe.get("preset", preset)
@@ -195,7 +197,7 @@ def prepare(ctx, inputs, out_dir, synthetic, styles, takes, seed, seconds, fps, 
         config = PrepareConfig(
             fps=fps, joints=_names(joints), input_joints=_names(input_joints),
             output_joints=_names(output_joints), joint_preset=preset,
-            roles=role_map or None, root=root,
+            roles=role_map or None, root=root, heading=heading,
             deltas=deltas, accels=accels, delta_window=delta_window, acc_window=acc_window,
             test_pattern=test_pattern, keep_going=keep_going, save_bvh=save_bvh,
             windows=windows if isinstance(windows, tuple) else _names(windows),
@@ -274,7 +276,8 @@ def _recipe_defaults(ctx, config_path) -> dict:
     join = (lambda v: ",".join(v) if v else None)
     values = {"fps": c["fps"], "joints": join(c["joints"]),
               "input_joints": join(c["input_joints"]), "output_joints": join(c["output_joints"]),
-              "preset": c["joint_preset"], "root": c["root"], "deltas": c["deltas"],
+              "preset": c["joint_preset"], "root": c["root"], "heading": c["heading"],
+              "deltas": c["deltas"],
               "accels": c["accels"], "delta_window": c["delta_window"],
               "acc_window": c["acc_window"], "test_pattern": c["test_pattern"] or None,
               "styles": join(s["styles"]), "takes": s["takes"], "seed": s["seed"],

@@ -13,6 +13,16 @@ HTK reference corpus (its README, section 1): with ``u = v/|v|`` the
 candidates are ``v + 2πk·u``, ``k ∈ {-1, 0, 1}``; frame 0 takes the candidate
 closest to the joint's reference vector, every later frame the candidate
 closest to the previous frame's output.
+
+A spec may take the walking direction off the features (``heading =
+"remove"``): the root-most feature joint (the hips) is then expressed in a
+*heading frame*, its world rotation with the take's smoothed heading (the
+yaw of its facing direction, unwrapped and smoothed over about one gait
+cycle, :data:`HEADING_SMOOTH_SECONDS`) taken off, so a walk in another
+direction than the training takes gives the same features while the
+pelvis's own yaw swing inside a step stays in them.  The input joints
+(local rotations relative to their parents) say nothing of the heading, so
+no mapping can predict it; :func:`features_to_pose` puts one back.
 """
 from __future__ import annotations
 
@@ -20,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from gaitkit.errors import UsageError
@@ -28,6 +39,8 @@ from gaitkit.mocap.skeleton import Pose, Skeleton, forward_kinematics
 
 __all__ = [
     "ROOT_MODES",
+    "HEADING_MODES",
+    "HEADING_SMOOTH_SECONDS",
     "FeatureSpec",
     "continuous_rotvec",
     "varying_joints",
@@ -36,6 +49,8 @@ __all__ = [
     "extract_features",
     "features_to_pose",
     "features_to_motion",
+    "take_heading",
+    "smooth_heading",
     "resample",
     "samp_period_of",
 ]
@@ -44,6 +59,12 @@ ROOT_MODES = ("none", "position", "height_velocity")
 _ROOT_AXES = {"none": (), "position": ("px", "py", "pz"),
               "height_velocity": ("height", "vfwd", "vside")}
 _UP = np.array([0.0, 1.0, 0.0])
+HEADING_MODES = ("keep", "remove")
+#: Standard deviation (seconds) of the Gaussian that smooths a take's heading:
+#: about one gait cycle (two steps, ~1 s) spans ±1 standard deviation, so the
+#: pelvis's yaw swing (one period per cycle) is damped to a few percent
+#: (exp(-2 π² σ² f²): 0.7% at 1 Hz, 4% at 0.8 Hz) while a turn passes.
+HEADING_SMOOTH_SECONDS = 0.5
 _TWO_PI = 2.0 * math.pi
 
 
@@ -153,6 +174,18 @@ class FeatureSpec:
         Joints other than `root_joint` whose local translation (BVH units)
         is a feature (``<joint>.tx .ty .tz``): takes that key the position
         of more than one joint.
+    heading : {"keep", "remove"}
+        "remove": the rotation of :attr:`heading_joint` (the root-most
+        feature joint) is its world rotation in the take's heading frame
+        (see the module doc); "keep": its local rotation, as every other
+        joint's.
+    heading_joint_axis : ndarray, shape (3,), optional
+        Local axis of :attr:`heading_joint` whose horizontal projection is
+        its facing direction (``heading = "remove"`` only).
+    heading_start : float
+        The reference take's smoothed heading at frame 0 (radians, a yaw
+        about +y): :func:`features_to_pose` puts it back when the caller
+        gives none.
     """
 
     skeleton: Skeleton
@@ -164,11 +197,28 @@ class FeatureSpec:
     rest_rotvecs: np.ndarray
     rest_translations: np.ndarray
     translation_joints: tuple = ()
+    heading: str = "keep"
+    heading_joint_axis: np.ndarray | None = None
+    heading_start: float = 0.0
 
     def __post_init__(self):
         if self.root not in ROOT_MODES:
             raise UsageError(f"unknown root feature mode {self.root!r} "
                              f"(choose {', '.join(ROOT_MODES)})")
+        if self.heading not in HEADING_MODES:
+            raise UsageError(f"heading must be one of {', '.join(HEADING_MODES)}, "
+                             f"got {self.heading!r}")
+        if self.heading == "remove":
+            if not self.joints:
+                raise UsageError('heading = "remove" needs a feature joint to take the '
+                                 'heading off')
+            if self.heading_joint_axis is None:
+                raise UsageError('heading = "remove" needs the heading joint\'s facing axis')
+            axis = np.asarray(self.heading_joint_axis, dtype=np.float64).reshape(3)
+            object.__setattr__(self, "heading_joint_axis", axis)
+        else:
+            object.__setattr__(self, "heading_joint_axis", None)
+        object.__setattr__(self, "heading_start", float(self.heading_start))
         for j in self.joints:
             self.skeleton.index(j)
         self.skeleton.index(self.root_joint)
@@ -184,6 +234,23 @@ class FeatureSpec:
                             ("rest_translations", (self.skeleton.n_joints, 3))):
             arr = np.asarray(getattr(self, name), dtype=np.float64).reshape(shape)
             object.__setattr__(self, name, arr)
+
+    @property
+    def heading_joint(self) -> str | None:
+        """The root-most feature joint (fewest ancestors; the first of those
+        in file order), whose rotation ``heading = "remove"`` takes the
+        heading off; None without feature joints."""
+        if not self.joints:
+            return None
+        parents = self.skeleton.parents
+
+        def depth(j):
+            d, p = 0, parents[self.skeleton.index(j)]
+            while p >= 0:
+                d, p = d + 1, parents[p]
+            return d
+
+        return min(self.joints, key=depth)
 
     @property
     def columns(self) -> list:
@@ -209,7 +276,11 @@ class FeatureSpec:
                 "reference": {j: r.tolist() for j, r in zip(self.joints, self.reference)},
                 "rest_rotvecs": self.rest_rotvecs.tolist(),
                 "rest_translations": self.rest_translations.tolist(),
-                "translation_joints": list(self.translation_joints)}
+                "translation_joints": list(self.translation_joints),
+                "heading": self.heading,
+                **({"heading_joint_axis": self.heading_joint_axis.tolist(),
+                    "heading_start": self.heading_start}
+                   if self.heading == "remove" else {})}
 
     @classmethod
     def from_dict(cls, d: dict) -> "FeatureSpec":
@@ -218,7 +289,10 @@ class FeatureSpec:
                    np.array(d["heading_axis"]),
                    np.array([d["reference"][j] for j in joints]).reshape(-1, 3),
                    np.array(d["rest_rotvecs"]), np.array(d["rest_translations"]),
-                   tuple(d.get("translation_joints", ())))
+                   tuple(d.get("translation_joints", ())),
+                   # manifests written before the heading setting keep it
+                   d.get("heading", "keep"),
+                   d.get("heading_joint_axis"), d.get("heading_start", 0.0))
 
 
 def _canonical_rotvecs(pose: Pose) -> np.ndarray:
@@ -252,9 +326,94 @@ def _heading(world_rot_root: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return h / n
 
 
+def _facing_yaw(world_rot: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Unwrapped yaw (radians, about +y, 0 facing +z) of ``world_rot @ axis``.
+
+    Parameters
+    ----------
+    world_rot : ndarray, shape (T, 3, 3)
+    axis : ndarray, shape (3,)
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    d = world_rot @ axis
+    if np.any(np.hypot(d[:, 0], d[:, 2]) < 1e-9):
+        raise UsageError("the heading joint's facing axis points straight up in some frame; "
+                         "its heading is undefined there")
+    return np.unwrap(np.arctan2(d[:, 0], d[:, 2]))
+
+
+def smooth_heading(yaw, frame_time: float) -> np.ndarray:
+    """A yaw track smoothed over about one gait cycle.
+
+    A Gaussian of :data:`HEADING_SMOOTH_SECONDS` standard deviation; the
+    ends are padded by point reflection (``2 y[0] - y[k]``), so a constant
+    or steadily turning heading is kept exactly up to the ends.
+
+    Parameters
+    ----------
+    yaw : array-like, shape (T,)
+        Unwrapped yaw, radians.
+    frame_time : float
+        Seconds per frame.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
+    if yaw.size < 2:
+        return yaw.copy()
+    sigma = HEADING_SMOOTH_SECONDS / float(frame_time)
+    pad = int(math.ceil(4.0 * sigma)) + 1
+    padded = np.pad(yaw, pad, mode="reflect", reflect_type="odd")
+    return gaussian_filter1d(padded, sigma, mode="nearest", truncate=4.0)[pad:pad + yaw.size]
+
+
+def _yaw_matrices(yaw: np.ndarray) -> np.ndarray:
+    """Rotations about +y by `yaw` (radians), shape (T, 3, 3)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros((yaw.size, 3, 3))
+    out[:, 0, 0] = c
+    out[:, 0, 2] = s
+    out[:, 1, 1] = 1.0
+    out[:, 2, 0] = -s
+    out[:, 2, 2] = c
+    return out
+
+
+def _heading_of(world_rot: np.ndarray, axis: np.ndarray, frame_time: float) -> np.ndarray:
+    return smooth_heading(_facing_yaw(world_rot, axis), frame_time)
+
+
+def take_heading(motion: Motion, spec: FeatureSpec) -> np.ndarray:
+    """A take's smoothed heading: the yaw ``heading = "remove"`` takes off.
+
+    Parameters
+    ----------
+    motion : Motion
+        Of the spec's skeleton.
+    spec : FeatureSpec
+        With ``heading = "remove"``.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Radians about +y (0 facing +z), unwrapped, per frame of `motion`.
+    """
+    if spec.heading != "remove":
+        raise UsageError("the feature spec keeps the heading (heading = \"keep\"): "
+                         "it takes none off")
+    _, wrot = forward_kinematics(motion.skeleton, motion.pose())
+    return _heading_of(wrot[:, motion.skeleton.index(spec.heading_joint)],
+                       spec.heading_joint_axis, motion.frame_time)
+
+
 def make_spec(motion: Motion, joints=None, root: str = "none", *,
               root_joint: str | None = None, reference: dict | None = None,
-              translation_joints=None) -> FeatureSpec:
+              translation_joints=None, heading: str = "keep") -> FeatureSpec:
     """A feature spec for motions of `motion`'s skeleton.
 
     Parameters
@@ -276,6 +435,10 @@ def make_spec(motion: Motion, joints=None, root: str = "none", *,
         Joints whose local translation is a feature; default (unless `root`
         is "none") every joint but the root joint whose position channels
         vary in `motion`.
+    heading : {"keep", "remove"}
+        "remove": the root-most feature joint's rotation is expressed in the
+        take's heading frame (see the module doc); its facing axis is the
+        local axis that best points along `motion`'s travel.
 
     Returns
     -------
@@ -302,8 +465,27 @@ def make_spec(motion: Motion, joints=None, root: str = "none", *,
     if translation_joints is None:
         translation_joints = [] if root == "none" else [
             n for n in _position_varying(motion) if n != rj]
-    return FeatureSpec(sk, tuple(joints), root, rj, axis, ref, canon,
+    spec = FeatureSpec(sk, tuple(joints), root, rj, axis, ref, canon,
                        pose.translations[0], tuple(translation_joints))
+    if heading not in HEADING_MODES:
+        raise UsageError(f"heading must be one of {', '.join(HEADING_MODES)}, "
+                         f"got {heading!r}")
+    if heading == "keep":
+        return spec
+    if not joints:
+        raise UsageError('heading = "remove" needs a feature joint to take the heading off')
+    hj = sk.index(spec.heading_joint)
+    h_axis = _heading_axis(wrot[:, hj], wpos[:, hj])
+    yaw = _heading_of(wrot[:, hj], h_axis, motion.frame_time)
+    k = joints.index(spec.heading_joint)
+    if reference is None or spec.heading_joint not in reference:
+        # the branch reference of the heading-free rotation, not the local one
+        ref = ref.copy()
+        ref[k] = Rotation.from_matrix(_yaw_matrices(yaw[:1]).transpose(0, 2, 1)[0]
+                                      @ wrot[0, hj]).as_rotvec()
+    return FeatureSpec(sk, tuple(joints), root, rj, axis, ref, canon,
+                       pose.translations[0], tuple(translation_joints), heading,
+                       h_axis, float(yaw[0]))
 
 
 def extract_features(motion: Motion, spec: FeatureSpec) -> np.ndarray:
@@ -326,7 +508,16 @@ def extract_features(motion: Motion, spec: FeatureSpec) -> np.ndarray:
     idx = [sk.index(j) for j in spec.joints]
     cols = []
     if idx:
-        rv = _canonical_rotvecs(Pose(pose.rotations[:, idx], pose.translations[:, idx]))
+        rots = pose.rotations[:, idx]
+        if spec.heading == "remove":
+            # the heading joint's world rotation in the heading frame
+            _, wrot = forward_kinematics(sk, pose)
+            hj = sk.index(spec.heading_joint)
+            yaw = _heading_of(wrot[:, hj], spec.heading_joint_axis, motion.frame_time)
+            rots = rots.copy()
+            rots[:, spec.joints.index(spec.heading_joint)] = \
+                _yaw_matrices(yaw).transpose(0, 2, 1) @ wrot[:, hj]
+        rv = _canonical_rotvecs(Pose(rots, pose.translations[:, idx]))
         rv = continuous_rotvec(rv, spec.reference)
         cols.append(rv.reshape(motion.n_frames, -1))
     if spec.root != "none":
@@ -353,7 +544,7 @@ def extract_features(motion: Motion, spec: FeatureSpec) -> np.ndarray:
 
 
 def features_to_pose(features: np.ndarray, spec: FeatureSpec, *, frame_time: float,
-                     origin=None) -> Pose:
+                     origin=None, heading=None) -> Pose:
     """Local transforms from a feature matrix (inverse of :func:`extract_features`).
 
     Parameters
@@ -365,6 +556,11 @@ def features_to_pose(features: np.ndarray, spec: FeatureSpec, *, frame_time: flo
     origin : array-like, shape (3,), optional
         World position of the root at frame 0 (``height_velocity`` uses its
         x and z; default 0).  Ignored for the other root modes.
+    heading : float or array-like, shape (T,), optional
+        With ``spec.heading == "remove"``: the heading (radians about +y,
+        as :func:`take_heading` gives) put back on the heading joint, per
+        frame or one for all; default ``spec.heading_start`` (the reference
+        take's first frame).  Ignored when the spec keeps the heading.
 
     Returns
     -------
@@ -384,6 +580,20 @@ def features_to_pose(features: np.ndarray, spec: FeatureSpec, *, frame_time: flo
         rv[:, idx] = features[:, :nj].reshape(n_frames, len(idx), 3)
     rot = Rotation.from_rotvec(rv.reshape(-1, 3)).as_matrix().reshape(n_frames, sk.n_joints, 3, 3)
     trans = np.broadcast_to(spec.rest_translations, (n_frames, sk.n_joints, 3)).copy()
+    if spec.heading == "remove":
+        yaw = np.asarray(spec.heading_start if heading is None else heading, dtype=np.float64)
+        if yaw.ndim == 0:
+            yaw = np.full(n_frames, float(yaw))
+        if yaw.shape != (n_frames,):
+            raise UsageError(f"heading has shape {yaw.shape}, the features {n_frames} frames")
+        hj = sk.index(spec.heading_joint)
+        world = _yaw_matrices(yaw) @ rot[:, hj]
+        p = sk.parents[hj]
+        if p >= 0:
+            # the heading joint's ancestors are no features: their rest rotations
+            _, wrot = forward_kinematics(sk, Pose(rot, trans))
+            world = wrot[:, p].transpose(0, 2, 1) @ world
+        rot[:, hj] = world
     n_root = len(_ROOT_AXES[spec.root])
     if spec.translation_joints:
         tj = [sk.index(j) for j in spec.translation_joints]
@@ -416,13 +626,14 @@ def features_to_pose(features: np.ndarray, spec: FeatureSpec, *, frame_time: flo
 
 
 def features_to_motion(features: np.ndarray, spec: FeatureSpec, *, frame_time: float,
-                       origin=None, name: str = "") -> Motion:
+                       origin=None, name: str = "", heading=None) -> Motion:
     """A BVH motion of the spec's skeleton from a feature matrix.
 
-    See :func:`features_to_pose`; the result can be written with
-    :func:`gaitkit.mocap.bvh.write_bvh`.
+    See :func:`features_to_pose` (`origin`, `heading`); the result can be
+    written with :func:`gaitkit.mocap.bvh.write_bvh`.
     """
-    pose = features_to_pose(features, spec, frame_time=frame_time, origin=origin)
+    pose = features_to_pose(features, spec, frame_time=frame_time, origin=origin,
+                            heading=heading)
     return Motion.from_pose(spec.skeleton, pose, frame_time, name)
 
 

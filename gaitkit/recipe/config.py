@@ -34,6 +34,7 @@ _CHOICES = {
     ("train", "backend"): ("gaitkit", "htk"),
     ("train", "covariance"): ("full", "diag"),
     ("corpus", "root"): ("none", "position", "height_velocity"),
+    ("corpus", "heading"): ("keep", "remove"),
     ("corpus", "windows"): ("hts", "regression"),
 }
 

@@ -55,7 +55,7 @@ def prepare_config(config, **extra):
                   input_joints=as_tuple(c["input_joints"]),
                   output_joints=as_tuple(c["output_joints"]), joint_preset=c["joint_preset"],
                   roles=dict(c["roles"]) or None,
-                  root=c["root"], deltas=c["deltas"], accels=c["accels"],
+                  root=c["root"], heading=c["heading"], deltas=c["deltas"], accels=c["accels"],
                   delta_window=c["delta_window"], acc_window=c["acc_window"],
                   test_pattern=c["test_pattern"] or None,
                   windows=corpus_windows_setting(c))

@@ -396,7 +396,7 @@ def evaluate(corpus_dir, model_dir, *, conditions=DEFAULT_CONDITIONS, baselines=
     real_acc = float(np.mean([scorer.classify(s[:, out_static]) == st for _, st, s in test]))
     return {"rows": rows, "chance": 1.0 / len(scorer.styles), "styles": scorer.styles,
             "real_legs_style_acc": real_acc, "test_takes": [n for n, _, _ in test],
-            "unit": "skeleton unit"}
+            "unit": "skeleton unit", "heading": scorer.spec.heading}
 
 
 def format_table(result: dict) -> str:
@@ -410,7 +410,9 @@ def format_table(result: dict) -> str:
         lines.append(f"{r['condition']:40s} {r['rot_deg']:9.2f} "
                      f"{r.get('rot_legs_deg', float('nan')):6.2f} {r['pos']:8.3f} "
                      f"{r['jerk']:6.2f} {r['style_acc']:6.2f} {t}")
-    lines.append("units: rot degrees (legs: the output joints but the hips); pos the "
+    lines.append("units: rot degrees (legs: the output joints but the hips"
+                 + ("; the hips in the take's heading frame, the walking direction off"
+                    if result.get("heading") == "remove" else "") + "); pos the "
                  "skeleton's length unit (that of its BVH "
                  "offsets: cm for the walker and the Bandai takes); jerk reconstructed over "
                  "real (1 = as smooth); style fraction of takes recognised")

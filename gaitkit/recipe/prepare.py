@@ -80,6 +80,9 @@ class PrepareConfig:
         Explicit ``{joint: role}`` for names no preset knows.
     root : {"none", "position", "height_velocity"}
         Root translation features.
+    heading : {"keep", "remove"}
+        "remove": the hips (root-most feature joint) in the take's heading
+        frame (see :mod:`gaitkit.mocap.features`).
     deltas, accels : bool
         Append Δ (and Δ²): parameter kind USER, USER_D or USER_D_A.
     delta_window, acc_window : int
@@ -120,12 +123,16 @@ class PrepareConfig:
     reference: dict | None = None
     save_bvh: bool = False
     windows: tuple | None = None
+    heading: str = "keep"
 
     def __post_init__(self):
         if self.fps is not None and not (self.fps > 0 and math.isfinite(self.fps)):
             raise UsageError(f"fps must be a positive number, got {self.fps!r}")
         if self.root not in F.ROOT_MODES:
             raise UsageError(f"root must be one of {', '.join(F.ROOT_MODES)}, got {self.root!r}")
+        if self.heading not in F.HEADING_MODES:
+            raise UsageError(f"heading must be one of {', '.join(F.HEADING_MODES)}, "
+                             f"got {self.heading!r}")
         if self.accels and not self.deltas:
             raise UsageError("accelerations need deltas (USER_A is not an HTK kind)")
         for w, what in ((self.delta_window, "delta_window"), (self.acc_window, "acc_window")):
@@ -268,7 +275,7 @@ def _prepare_take(shared: _TakeSettings, first: _Reference | None, task) -> _Tak
         if first is None:
             try:
                 spec = F.make_spec(motion, config.joints, config.root,
-                                   reference=config.reference)
+                                   reference=config.reference, heading=config.heading)
                 groups = joint_groups(motion.skeleton.names, config.joint_preset,
                                       config.roles, config.input_joints, config.output_joints)
                 legs = leg_joints(motion.skeleton.names, config.joint_preset, config.roles)

@@ -7,6 +7,15 @@ input's rotation and the root its translation, except the synthesised
 are those of a live stream; they are computed a take at a time
 (:meth:`Reconstructor.replay`), and the statistics also time a streamed
 replay push by push (the latency a live input would see).
+
+A corpus with ``[corpus] heading = "remove"`` synthesises the hips in the
+heading frame (the walking direction taken off); they are written with the
+input take's own smoothed heading
+(:func:`gaitkit.mocap.features.take_heading`): the capture gives the upper
+body's world orientation, which a BVH carries through its root, the hips.
+The heading is smoothed over about a gait cycle centred on each frame (half
+a second of the input ahead), a property of the written file, not of the
+reconstructor's zero-delay stream.
 """
 from __future__ import annotations
 
@@ -23,7 +32,7 @@ from gaitkit.fileio import atomic_write
 from gaitkit.htk.label import Label, Transcription, write_lab
 from gaitkit.mocap import features as F
 from gaitkit.mocap.bvh import Motion, read_bvh, write_bvh
-from gaitkit.mocap.skeleton import Pose
+from gaitkit.mocap.skeleton import Pose, forward_kinematics
 from gaitkit.realtime.reconstructor import STEP_MAX_OF_LONGEST, Reconstructor, ReplayResult
 
 __all__ = ["reconstruct_motion", "reconstruct_file", "replay_timing"]
@@ -81,9 +90,23 @@ def reconstruct_motion(reconstructor: Reconstructor, motion: Motion, *, timed=Fa
             r0, r1 = r[i0], r[i1]
             r = r0 * Rotation.from_rotvec((r0.inv() * r1).as_rotvec() * w)
         rot[:, sk.index(joint)] = r.as_matrix()
+        if spec.heading == "remove" and joint == spec.heading_joint:
+            rot[:, sk.index(joint)] = _with_heading(source, spec, rot[:, sk.index(joint)])
     out = Motion.from_pose(sk, Pose(rot, pose.translations), source.frame_time,
                            (source.name or "take") + "_reconstructed")
     return out, result
+
+
+def _with_heading(source: Motion, spec, free):
+    """The heading joint's local rotations, shape (T, 3, 3), from its
+    heading-free ones `free`: the `source` take's own heading put back."""
+    yaw = F.take_heading(source, spec)
+    world = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0])).as_matrix() @ free
+    parent = source.skeleton.parents[source.skeleton.index(spec.heading_joint)]
+    if parent < 0:
+        return world
+    _, wrot = forward_kinematics(source.skeleton, source.pose())
+    return wrot[:, parent].transpose(0, 2, 1) @ world
 
 
 def decode_summary(labels, states, frame_rate, step_frames=None, name="take",
