@@ -367,7 +367,7 @@ def smooth_heading(yaw, frame_time: float) -> np.ndarray:
     if yaw.size < 2:
         return yaw.copy()
     sigma = HEADING_SMOOTH_SECONDS / float(frame_time)
-    pad = int(math.ceil(4.0 * sigma)) + 1
+    pad = math.ceil(4.0 * sigma) + 1
     padded = np.pad(yaw, pad, mode="reflect", reflect_type="odd")
     return gaussian_filter1d(padded, sigma, mode="nearest", truncate=4.0)[pad:pad + yaw.size]
 

@@ -9,8 +9,15 @@ from scipy.spatial.transform import Rotation
 
 from gaitkit.errors import UsageError
 from gaitkit.mocap.bvh import Motion
-from gaitkit.mocap.features import (HEADING_SMOOTH_SECONDS, FeatureSpec, extract_features,
-                                    features_to_pose, make_spec, smooth_heading, take_heading)
+from gaitkit.mocap.features import (
+    HEADING_SMOOTH_SECONDS,
+    FeatureSpec,
+    extract_features,
+    features_to_pose,
+    make_spec,
+    smooth_heading,
+    take_heading,
+)
 from gaitkit.mocap.skeleton import Pose
 from gaitkit.mocap.synthetic import walk
 

@@ -4,6 +4,7 @@ import warnings
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from tiny_recipe import INPUT_JOINTS, OUTPUT_JOINTS, STYLES, train_config
 
 from gaitkit.corpus import Manifest
 from gaitkit.errors import GaitkitWarning, HTKFormatError
@@ -16,7 +17,6 @@ from gaitkit.recipe.evaluate import evaluate, format_table
 from gaitkit.recipe.prepare import prepare_synthetic
 from gaitkit.recipe.reconstruct import reconstruct_file
 from gaitkit.recipe.train import train_models
-from tiny_recipe import INPUT_JOINTS, OUTPUT_JOINTS, STYLES, train_config
 
 OUTPUTS = ("Hips",) + OUTPUT_JOINTS
 
