@@ -277,8 +277,10 @@ class FeatureSpec:
                 "rest_rotvecs": self.rest_rotvecs.tolist(),
                 "rest_translations": self.rest_translations.tolist(),
                 "translation_joints": list(self.translation_joints),
-                "heading": self.heading,
-                **({"heading_joint_axis": self.heading_joint_axis.tolist(),
+                # written only when removed: a "keep" manifest stays byte for
+                # byte the one written before the setting existed
+                **({"heading": self.heading,
+                    "heading_joint_axis": self.heading_joint_axis.tolist(),
                     "heading_start": self.heading_start}
                    if self.heading == "remove" else {})}
 

@@ -149,18 +149,18 @@ def test_the_heading_setting_round_trips_through_the_spec_dict(straight, spec_re
     assert back.heading_start == spec_remove.heading_start
     np.testing.assert_array_equal(extract_features(straight, back),
                                   extract_features(straight, spec_remove))
+    # "keep" writes no field (a manifest written before the setting existed
+    # has none either): read back as "keep"
     keep = make_spec(straight).to_dict()
-    assert keep["heading"] == "keep" and "heading_joint_axis" not in keep
-    # a manifest written before the setting existed has no field: "keep"
-    old = {k: v for k, v in keep.items() if k != "heading"}
-    assert FeatureSpec.from_dict(old).heading == "keep"
+    assert "heading" not in keep and "heading_joint_axis" not in keep
+    assert FeatureSpec.from_dict(keep).heading == "keep"
+    assert FeatureSpec.from_dict(dict(keep, heading="keep")).heading == "keep"
 
 
 def test_a_bad_heading_value_is_named(straight):
     with pytest.raises(UsageError, match=r"heading must be one of keep, remove, got 'off'"):
         make_spec(straight, heading="off")
-    d = make_spec(straight).to_dict()
-    d["heading"] = "drop"
+    d = dict(make_spec(straight).to_dict(), heading="drop")
     with pytest.raises(UsageError, match=r"heading must be one of keep, remove, got 'drop'"):
         FeatureSpec.from_dict(d)
     with pytest.raises(UsageError, match=r"heading = \"remove\" needs a feature joint"):

@@ -1,5 +1,7 @@
 """``[corpus] heading = "remove"`` through prepare, train, evaluate and reconstruct."""
+import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,9 +48,19 @@ def _turned(motion, yaw):
     return Motion.from_pose(motion.skeleton, Pose(rot, trans), motion.frame_time, motion.name)
 
 
-def test_the_corpus_records_the_heading_frame(heading_models):
-    spec = Manifest.read(heading_models / "corpus").features
-    assert spec.heading == "remove" and spec.heading_joint == "Hips"
+OLD_MANIFEST = Path(__file__).parent.parent / "fixtures" / "corpus" / "manifest_v1_01ba4e3.json"
+
+
+def test_the_corpus_manifest_round_trips_the_heading(heading_models, tmp_path):
+    m = Manifest.read(heading_models / "corpus")
+    assert m.features.heading == "remove" and m.features.heading_joint == "Hips"
+    m.write(tmp_path / "again.json")
+    back = Manifest.read(tmp_path / "again.json").features
+    assert back.heading == "remove" and back.heading_start == m.features.heading_start
+    np.testing.assert_array_equal(back.heading_joint_axis, m.features.heading_joint_axis)
+    # a manifest written before the setting existed has no field: "keep"
+    assert "heading" not in json.loads(OLD_MANIFEST.read_text())["features"]
+    assert Manifest.read(OLD_MANIFEST).features.heading == "keep"
 
 
 def test_reconstruct_writes_the_input_takes_own_heading(heading_models, tmp_path):
