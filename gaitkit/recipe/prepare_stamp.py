@@ -39,6 +39,10 @@ class PrepareRecord:
 
     settings: dict
     inputs: list
+    #: the settings' default values (not written): a setting that a newer
+    #: gaitkit added is absent from an older record, which made the corpus
+    #: with what is now its default
+    defaults: dict = dataclasses.field(default_factory=dict, compare=False)
 
     def to_dict(self) -> dict:
         return {"settings": self.settings, "inputs": self.inputs}
@@ -75,7 +79,9 @@ def prepare_record(config, sources=(), synthetic=None) -> PrepareRecord:
         settings["windows"] = [list(map(float, w)) for w in config.window_coefficients()]
     settings["synthetic"] = synthetic
     inputs = [[os.path.abspath(p), _sha256(p)] for p in sources]
-    return PrepareRecord(_json_value(settings), inputs)
+    defaults = {f.name: f.default for f in dataclasses.fields(config)
+                if f.default is not dataclasses.MISSING and f.name in settings}
+    return PrepareRecord(_json_value(settings), inputs, _json_value(defaults))
 
 
 def _read_record(out_dir):
@@ -156,10 +162,13 @@ def check_corpus(out_dir, record: PrepareRecord, *, force=False) -> str:
                else f"has a damaged {STAMP_NAME}")
         raise UsageError(f"{out_dir} holds a corpus that {why}; give --force to "
                          f"overwrite it, or another -o folder")
-    if old.settings != record.settings:
+    # a setting the old record lacks was added since, and was its default then
+    old_settings = {**{k: v for k, v in record.defaults.items() if k not in old.settings},
+                    **old.settings}
+    if old_settings != record.settings:
         if force:
             return "forced"
-        diff = _differences(old.settings, record.settings)
+        diff = _differences(old_settings, record.settings)
         raise UsageError(f"{out_dir} holds a corpus prepared with other settings "
                          f"({'; '.join(diff)}); give --force to overwrite it, or another "
                          f"-o folder")

@@ -63,6 +63,22 @@ def test_other_settings_are_refused_unless_forced(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["frame_rate"] == pytest.approx(60.0)
 
 
+def test_a_record_without_a_setting_added_since_matches_its_default(tmp_path):
+    """A corpus prepared before a setting existed (here [corpus] heading) was
+    made with what is now its default: it is still up to date; the setting
+    at another value is a difference, named."""
+    out = tmp_path / "corpus"
+    ok(run("prepare", *WALKER, "-o", out))
+    stamp = json.loads((out / STAMP_NAME).read_text())
+    assert stamp["settings"].pop("heading") == "keep"
+    (out / STAMP_NAME).write_text(json.dumps(stamp))
+    assert "is up to date" in ok(run("prepare", *WALKER, "-o", out)).stdout
+    record = prepare_record(PrepareConfig(heading="remove"),
+                            synthetic=stamp["settings"]["synthetic"])
+    with pytest.raises(UsageError, match=r"heading \"keep\" -> \"remove\""):
+        check_corpus(out, record)
+
+
 def test_bvh_inputs_are_compared_by_content(tmp_path):
     walker = tmp_path / "walker"
     ok(run("prepare", *WALKER, "--save-bvh", "-o", walker))
