@@ -931,7 +931,7 @@ class OnlineDecoder:
         x = np.asarray(frames, dtype=np.float64)
         if x.ndim != 2:
             raise GaitkitError(f"filtered_posteriors takes frames of shape (T, n), got {x.shape}")
-        log_b = self._scorer.many(self._observed(x))[:, self._state_pdf]
+        log_b = self._log_b(self._observed(x), 0)[:, self._state_pdf]
         self.reset()
         out = np.empty(log_b.shape)
         csum = self._cand.copy()
