@@ -54,7 +54,7 @@ def test_filtered_posteriors_are_the_pushed_ones(loaded, take, strategy, lag):
     np.testing.assert_allclose(batched, pushed, rtol=0, atol=1e-12)
     np.testing.assert_allclose(batched.sum(axis=1), 1.0, rtol=1e-12)
     # the per-frame recursion (the underflow rescue's path) gives them too
-    log_b = dec._scorer.many(obs)[:, dec._state_pdf]
+    log_b = dec._log_b(obs, 0)[:, dec._state_pdf]        # (with the offset's uncertainty)
     np.testing.assert_array_equal(dec._posteriors_advanced(log_b), batched)
 
 
