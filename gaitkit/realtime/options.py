@@ -302,6 +302,21 @@ class ReconstructorOptions:
         "performer's tempo) or blend (the decoder's posteriors times that timing's prior); "
         "no delay.", choices=("decoder", "duration", "blend"),
         toml=("decode", "state_timing"))
+    decoder_entry: str = _setting(
+        "first", "Where the decoder may start a take: first (the first state of a step "
+        "model) or occupancy (any state, weighted by the share of the frames the models "
+        "expect it to hold, as a take starts anywhere inside a step).",
+        choices=("first", "occupancy"), toml=("decode", "entry"))
+    resync_hold: str = _setting(
+        "after-first", "Whether a re-synchronisation before the decided step's shortest "
+        "duration may only go on inside it or to the start of the next step, not into the "
+        "middle of another (viterbi, with step_bounds): off, on, or after-first (every step "
+        "but the take's first, whose start is a guess).",
+        choices=("off", "after-first", "on"), toml=("decode", "resync_hold"))
+    offset_variance: bool = _setting(
+        True, "Score the decoder's phase input with the uncertainty of its calibration "
+        "offset added to the statics' variances (large over the first frames, when the "
+        "offset is barely known; no delay).", toml=("decode", "offset_variance"))
 
     def __post_init__(self):
         for name, setting in SETTINGS.items():
