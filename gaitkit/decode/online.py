@@ -53,6 +53,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from gaitkit.decode import network as netmod
 from gaitkit.decode._jit import kernels
@@ -177,6 +178,29 @@ class _FrameScorer:
             return a, n * np.log(2.0 * np.pi) + logdet
         var = cov + extra_var[None]
         return 1.0 / var, n * np.log(2.0 * np.pi) + np.log(var).sum(axis=1)
+
+    def one_widened(self, x, extra_var):
+        """``log b`` of one frame `x` (n,) with `extra_var` (n,) added to every
+        component's variances, shape (U,): what ``many_with(x[None],
+        widened(extra_var))[0]`` gives, without the inverse factors (a full
+        widened covariance: its Cholesky factor ``L`` and one triangular
+        solve ``L^-1 (x - mu)`` per component, a third of the inverse's
+        cost: the decoder's first `offset_window` frames each take one)."""
+        if not self.full:
+            return self.many_with(x[None], self.widened(extra_var))[0]
+        chol = np.linalg.cholesky(self.covariances() + np.diag(extra_var)[None])
+        diff = x[None, :] - self.means
+        maha = np.empty(chol.shape[0])
+        for u in range(chol.shape[0]):
+            z = solve_triangular(chol[u], diff[u], lower=True, check_finite=False)
+            maha[u] = z @ z
+        logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+        out = -0.5 * (maha + self.n_dims * np.log(2.0 * np.pi) + logdet)
+        if self.log_w is not None:
+            out = mixture_log_sum((out + self.log_w)[None], self.table)[0]
+        if self.weighted:
+            out *= self.sweights
+        return out
 
     def many_with(self, x, factors):
         """:meth:`many` with the components' factors `factors` (:meth:`widened`)."""
@@ -441,7 +465,7 @@ class OnlineDecoder:
         out = np.empty((x.shape[0], sc.n_pdfs))
         head = max(0, min(x.shape[0], self._offset_var.shape[0] - 1 - t0))
         for k in range(head):
-            out[k] = sc.many_with(x[k:k + 1], sc.widened(self._offset_var[t0 + k]))[0]
+            out[k] = sc.one_widened(x[k], self._offset_var[t0 + k])
         if head < x.shape[0]:
             out[head:] = sc.many_with(x[head:], self._offset_tail)
         return out

@@ -72,6 +72,20 @@ def test_widened_by_nothing_is_the_plain_score(full):
 
 
 @pytest.mark.parametrize("full", [False, True], ids=["diag", "full"])
+def test_one_widened_frame_scores_as_the_widened_factors(full):
+    """The per-frame path of the first frames (a Cholesky factor and one
+    triangular solve per component) gives what the inverse factors give."""
+    dec = OnlineDecoder(alternating(_model_set(full), ["L", "R"]))
+    sc = dec._scorer
+    rng = np.random.default_rng(3)                                  # seed 3
+    for _ in range(5):
+        x, extra = rng.normal(size=2), rng.uniform(0.0, 0.5, size=2)
+        np.testing.assert_allclose(sc.one_widened(x, extra),
+                                   sc.many_with(x[None], sc.widened(extra))[0],
+                                   rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("full", [False, True], ids=["diag", "full"])
 def test_a_misleading_static_weighs_less_while_the_offset_is_unknown(full):
     # frame 0: the static -0.3 is nearer R's -1 than L's +1, the
     # difference +0.5 is L's.  Plain scoring: the static wins (R); with
