@@ -285,6 +285,28 @@ def _train(corpus, cov, n, kind):
     return d / "hmm3" / "hmmdefs", "hmm3"
 
 
+def _reference_steps(net, ref_states):
+    """The steps of a reference path: runs of one model instance whose
+    state number never goes back.  Yields ``(start, stop, cols, first,
+    last, trans)`` per step: its frames ``start:stop``, the network states
+    of its model instance in state order, the positions in `cols` of the
+    reference's first and last state of the step, and the model's
+    emitting-state transition matrix."""
+    inst, num = net.state_model_inst, np.asarray(net.state_num)
+    T, start = len(ref_states), 0
+    for t in range(1, T + 1):
+        if t < T and inst[ref_states[t]] == inst[ref_states[start]] \
+                and num[ref_states[t]] >= num[ref_states[t - 1]]:
+            continue
+        cols = np.flatnonzero(inst == inst[ref_states[start]])
+        cols = cols[np.argsort(num[cols])]
+        trans = np.asarray(net.model_set[str(net.state_model[ref_states[start]])].trans_mat,
+                           dtype=np.float64)[1:-1, 1:-1]
+        yield (start, t, cols, int(np.flatnonzero(cols == ref_states[start])[0]),
+               int(np.flatnonzero(cols == ref_states[t - 1])[0]), trans)
+        start = t
+
+
 def forced_within_steps(net, log_b, ref_states):
     """The best state path inside the steps of a reference path.
 
@@ -308,21 +330,10 @@ def forced_within_steps(net, log_b, ref_states):
     ndarray of int, shape (T,)
     """
     out = np.empty_like(ref_states)
-    inst, num = net.state_model_inst, np.asarray(net.state_num)
-    T, start = len(ref_states), 0
-    for t in range(1, T + 1):
-        if t < T and inst[ref_states[t]] == inst[ref_states[start]] \
-                and num[ref_states[t]] >= num[ref_states[t - 1]]:
-            continue
+    for start, t, cols, first, last, a in _reference_steps(net, ref_states):
         seg = ref_states[start:t]
-        cols = np.flatnonzero(inst == inst[seg[0]])
-        cols = cols[np.argsort(num[cols])]
-        name = str(net.state_model[seg[0]])
-        a = np.asarray(net.model_set[name].trans_mat, dtype=np.float64)[1:-1, 1:-1]
         with np.errstate(divide="ignore"):
             log_a = np.log(a)
-        first = int(np.flatnonzero(cols == seg[0])[0])
-        last = int(np.flatnonzero(cols == seg[-1])[0])
         lb = log_b[start:t][:, cols]
         delta = np.full(len(cols), -np.inf)
         delta[first] = lb[0, first]
@@ -335,7 +346,6 @@ def forced_within_steps(net, log_b, ref_states):
         for u in range(len(seg) - 1, -1, -1):
             out[start + u] = cols[j]
             j = back[u, j]
-        start = t
     return out
 
 
@@ -346,24 +356,12 @@ def proportional_within_steps(net, ref_states):
     expected durations ``1 / (1 - a_ii)``.  Returns shape (T,) like
     :func:`forced_within_steps`."""
     out = np.empty_like(ref_states)
-    inst, num = net.state_model_inst, np.asarray(net.state_num)
-    T, start = len(ref_states), 0
-    for t in range(1, T + 1):
-        if t < T and inst[ref_states[t]] == inst[ref_states[start]] \
-                and num[ref_states[t]] >= num[ref_states[t - 1]]:
-            continue
-        seg = ref_states[start:t]
-        cols = np.flatnonzero(inst == inst[seg[0]])
-        cols = cols[np.argsort(num[cols])]
-        first = int(np.flatnonzero(cols == seg[0])[0])
-        last = int(np.flatnonzero(cols == seg[-1])[0])
-        a = np.diag(np.asarray(net.model_set[str(net.state_model[seg[0]])].trans_mat,
-                               dtype=np.float64))[1:-1][first:last + 1]
-        share = np.cumsum(1.0 / np.maximum(1.0 - a, 1e-6))
-        edges = share / share[-1] * len(seg)
-        pos = np.arange(len(seg)) + 0.5
+    for start, t, cols, first, last, a in _reference_steps(net, ref_states):
+        stay = np.diag(a)[first:last + 1]
+        share = np.cumsum(1.0 / np.maximum(1.0 - stay, 1e-6))
+        edges = share / share[-1] * (t - start)
+        pos = np.arange(t - start) + 0.5
         out[start:t] = cols[first + np.searchsorted(edges, pos)]
-        start = t
     return out
 
 

@@ -329,12 +329,8 @@ def expected_duration_bounds(model_set, names, factor=3.0) -> dict:
     """Step-duration bounds without training steps: at most `factor` times
     each model's expected duration (``sum 1 / (1 - a_ii)`` over its
     emitting states), at least one frame."""
-    out = {}
-    for name in names:
-        a = np.diag(np.asarray(model_set[name].trans_mat, dtype=np.float64))[1:-1]
-        expected = float(np.sum(1.0 / np.maximum(1.0 - a, 1e-6)))
-        out[name] = (1, max(1, int(np.ceil(factor * expected))))
-    return out
+    return {name: (1, max(1, int(np.ceil(factor * float(d.sum())))))
+            for name, d in expected_state_durations(model_set, names).items()}
 
 
 def phase_prior_frames(tuning, n_dims, frame_rate) -> np.ndarray:
